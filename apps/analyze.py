@@ -8,9 +8,11 @@ one marker is conditioned (gap filling, zero-lag Butterworth), cut into movement
 each movement measured by :func:`qpreach.metrics.movement_metrics`. A preset (``--preset kinesis``) holds the
 mapping and settings of a known data set; options given on the command line override it.
 
-Example, the kinesis reach-to-grasp recordings::
+Example, the kinesis reach-to-grasp recordings shipped with qpreach (``qpreach/data/kinesis/``)::
 
-    qpreach analyze /work/shared/data/kinesis/rtgData.txt --preset kinesis --json kinesis.json
+    qpreach analyze qpreach/data/kinesis/rtgData.txt --preset kinesis --json kinesis.json
+
+A file that matches a preset's columns but is read without ``--preset`` fails with a message that names it.
 """
 
 from __future__ import annotations
@@ -99,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from qpreach.atomic import atomic_write_text
-    from qpreach.capture import AnalysisSettings, analyze_capture, load_capture, load_preset
+    from qpreach.capture import AnalysisSettings, analyze_capture, load_capture, load_preset, matching_preset
+    from qpreach.exceptions import CaptureError, QPReachError
 
     if args.file.lower().endswith(".npz"):
         return _analyze_motion(args)
@@ -112,8 +115,16 @@ def run(args: argparse.Namespace) -> int:
     import_options.update(_given(args, _IMPORT_OPTIONS))
     settings = AnalysisSettings(**{**preset["analysis"], **_given(args, _ANALYSIS_OPTIONS)})
 
-    capture = load_capture(args.file, **import_options)
-    analysis = analyze_capture(capture, settings)
+    try:
+        capture = load_capture(args.file, **import_options)
+        analysis = analyze_capture(capture, settings)
+    except QPReachError as exc:
+        known = None if args.preset else matching_preset(args.file)
+        if known is None:
+            raise
+        raise CaptureError(
+            f"{exc}; {args.file} has the columns of the {known!r} data set: use --preset {known}"
+        ) from None
     _print_report(capture, analysis, args.preset)
 
     if args.json:

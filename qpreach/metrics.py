@@ -1,6 +1,6 @@
 """Metrics of hand paths, rotation paths and time profiles, as the paper uses them to compare motions.
 
-Definitions (paper sections II.D, III.A, IV.B; ``shared/reference/paper_numbers.json``):
+Definitions (paper sections II.D, III.A, IV.B):
 
 - Linearity index ``LI`` (Atkeson & Hollerbach 1985): the largest distance of the path to the straight segment
   joining its end points, divided by the length of that segment, in percent. A point that projects inside the

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from qpreach.capture import matching_preset, sample_file
 from qpreach.cli import main
 
-KINESIS = Path("/work/shared/data/kinesis/rtgData.txt")
+KINESIS = sample_file("kinesis")
 
 
 def minimum_jerk_csv(path: Path, moves: int = 3) -> Path:
@@ -144,6 +145,13 @@ def test_bad_files_give_one_line_and_status_2(tmp_path, capsys):
     assert "does not increase in trial 0" in one_line_error(
         capsys, str(KINESIS), "--preset", "kinesis", "--time-column", "time"
     )
+
+
+def test_a_known_data_set_read_without_its_preset_names_the_preset(capsys):
+    message = one_line_error(capsys, str(KINESIS))
+    assert "does not increase" in message and "use --preset kinesis" in message
+    # a file of another layout gets no such hint
+    assert matching_preset(KINESIS) == "kinesis"
 
 
 def test_argument_errors_exit_2(capsys):

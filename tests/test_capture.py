@@ -20,15 +20,17 @@ from qpreach.capture import (
     load_capture,
     load_preset,
     lowpass,
+    matching_preset,
     read_mot,
     resample_uniform,
+    sample_file,
     segment_movements,
     write_mot,
     write_trc,
 )
 from qpreach.exceptions import CaptureError, InvalidParameterError, QPReachError, UnknownNameError
 
-KINESIS = Path("/work/shared/data/kinesis/rtgData.txt")
+KINESIS = sample_file("kinesis")
 
 
 def write_csv(path: Path, header: list[str], rows: list[list[object]], sep: str = ",") -> Path:
@@ -459,6 +461,20 @@ def test_kinesis_with_the_five_percent_rule_explains_each_rejection(kinesis):
         assert trial.reach_code in {"gap", "start_in_motion", "end_in_motion", "no_movement"}
         assert trial.reach_reason
     assert summary["accepted"] >= 40
+
+
+def test_shipped_kinesis_copy_has_its_licence():
+    folder = KINESIS.parent
+    assert "MIT" in (folder / "README.md").read_text() and "Campagnoli" in (folder / "LICENSE").read_text()
+    with pytest.raises(UnknownNameError, match="kinesis"):
+        sample_file("nonesuch")
+
+
+def test_matching_preset_needs_every_signature_column(tmp_path):
+    assert matching_preset(KINESIS) == "kinesis"
+    partial = write_csv(tmp_path / "p.txt", ["subjName", "trialN", "time"], [["a", 0, 1.0]], sep="\t")
+    assert matching_preset(partial) is None
+    assert matching_preset(tmp_path / "absent.txt") is None
 
 
 def test_errors_are_qpreach_errors():

@@ -17,7 +17,7 @@ RATE = 50.0
 PAPER_TEST2_BAND = (
     13.65,
     22.47,
-)  # captured LI range of the paper's test 2 (shared/reference/paper_numbers.json)
+)  # captured LI range of the paper's test 2 (paper section II.D)
 
 
 @pytest.fixture(scope="module")

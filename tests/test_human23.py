@@ -1,7 +1,7 @@
 """The parametric 23-DOF seated human: de Leva's table, scaling, limits, postures, MuJoCo agreement.
 
-Expectations come from the published numbers (de Leva 1996, male; AAOS ranges of motion as gathered in
-shared/reference/anthropometry.md) written out here, from anatomy (which way a positive motion moves the
+Expectations come from the published numbers (de Leva 1996, male; AAOS ranges of motion, Norkin & White
+table A.1) written out here, from anatomy (which way a positive motion moves the
 hand), or from a peer library (MuJoCo), never from the generator's own intermediate numbers.
 """
 

@@ -1,6 +1,6 @@
 """Geodesic references: minimum-jerk invariants on sampled references, SO(3) geodesics, half turns, sequences.
 
-Expectations come from the closed forms of ``shared/reference/anthropometry.md`` (Flash & Hogan), from finite
+Expectations come from the minimum-jerk closed forms of Flash & Hogan (1985), from finite
 differences of the sampled reference and from scipy's rotation code (independent of Pinocchio).
 """
 

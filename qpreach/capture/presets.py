@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import functools
+import os
 import tomllib
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 from ..exceptions import UnknownNameError
+
+__all__ = ["available_presets", "load_preset", "matching_preset", "sample_file"]
 
 
 @functools.cache
@@ -40,3 +44,29 @@ def load_preset(name: str) -> dict[str, Any]:
         "import": options,
         "analysis": dict(preset.get("analysis", {})),
     }
+
+
+def sample_file(name: str) -> Path:
+    """Path of the copy of data set ``name`` shipped with qpreach (e.g. ``"kinesis"``).
+
+    Raises :class:`UnknownNameError` listing the presets that ship a sample.
+    """
+    shipped = {key: value["sample"] for key, value in _presets().items() if "sample" in value}
+    if name not in shipped:
+        raise UnknownNameError("sample data set", name, shipped)
+    return Path(str(resources.files("qpreach.data").joinpath(shipped[name])))
+
+
+def matching_preset(path: str | os.PathLike[str]) -> str | None:
+    """The preset whose ``signature`` columns all appear in the first line of the text file ``path``, if any."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            header = handle.readline(1 << 16)
+    except OSError:
+        return None
+    words = set(header.replace(",", " ").replace(";", " ").split())
+    for name, preset in sorted(_presets().items()):
+        signature = preset.get("signature")
+        if signature and words.issuperset(signature):
+            return name
+    return None
