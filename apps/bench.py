@@ -129,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
             f"and {args.warmup}"
         )
     solvers = [check_solver(name) for name in (args.solvers or installed())]
-    robots = [qr.load_robot(name) for name in args.robots]
+    # mink (MuJoCo) and pink move mimic joints independently: give qpreach the same joints
+    robots = [qr.load_robot(name, mimic=False) for name in args.robots]
     out = _output_folder(args.out) if not args.no_figures else None
     tuning = load_tuning()
     dt = 1.0 / RATE
@@ -163,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
         if out is not None:
             chain = qr.load_robot(scenes.serial_chain_urdf(CHAIN_DOF, chain_dir))
             for name in SCALING_ROBOTS:
-                robot = chain if name.startswith("chain") else qr.load_robot(name)
+                robot = chain if name.startswith("chain") else qr.load_robot(name, mimic=False)
                 q0 = scenes.chain_posture(robot) if robot is chain else robot.q_rest.copy()
                 cells.append(("scaling", robot, q0, main_solver))
         total = args.repeats * len(cells) * n + (len(exp3.timeline.targets) if exp3 is not None else 0)

@@ -71,6 +71,18 @@ class RobotLoadError(QPReachError, OSError):
     """A robot description (URDF) could not be read or parsed."""
 
 
+class FixedFrameError(QPReachError, ValueError):
+    """A task names a frame that no joint of the robot moves (fixed to the world): the task could do nothing."""
+
+
+class SingularMetricError(QPReachError, ArithmeticError):
+    """The inertia metric cannot be factorised: the mass matrix is singular (massless bodies)."""
+
+
+class RobotLoadWarning(UserWarning):
+    """A robot loaded, but with a change the user should know of (a limit read as absent, joints locked, ...)."""
+
+
 class InvalidConfigurationError(QPReachError, ValueError):
     """A configuration vector has the wrong shape or non-finite entries."""
 

@@ -153,7 +153,7 @@ class IK:
             bound.append(
                 _BoundTask(
                     task,
-                    robot.frame_id(task.frame),
+                    robot.check_moving_frame(task.frame),
                     self._J[rows],
                     self._e[rows],
                     _selector(index),
@@ -203,11 +203,16 @@ class IK:
         if self.metric == "inertia":
             M = pin.crba(model, data, q, _WORLD)  # the WORLD convention is the faster of the two
             scale = model.nv / M.diagonal().sum()  # W = scale·M, tr W = n
-            pin.cholesky.decompose(model, data)
             WiJt = self._WiJt
-            for i in range(self.dim):  # m task rows, not joints
-                WiJt[:, i] = pin.cholesky.solve(model, data, J[i])
+            if robot.mimic:  # Pinocchio's sparse Cholesky does not take mimic joints
+                WiJt[:] = robot.solve_mass(M, J.T)
+            else:
+                pin.cholesky.decompose(model, data)
+                for i in range(self.dim):  # m task rows, not joints
+                    WiJt[:, i] = pin.cholesky.solve(model, data, J[i])
             WiJt *= 1.0 / scale
+            if not math.isfinite(WiJt.sum()):  # a singular M (massless bodies): say so, not "solver failed"
+                raise robot.singular_metric_error(M)
         else:
             M, scale, WiJt = None, 1.0, J.T
 
@@ -300,7 +305,9 @@ class IK:
             if target is None:
                 raise InvalidTargetError(f"task on {task.frame!r} has no target: call set_target() first")
             placement = pin.updateFramePlacement(model, data, frame_id)
-            np.multiply(weight, pin.getFrameJacobian(model, data, frame_id, _LWA)[select], out=J_rows)
+            # (6,) when nv = 1: reshape keeps it 6×nv
+            J6 = pin.getFrameJacobian(model, data, frame_id, _LWA).reshape(6, -1)
+            np.multiply(weight, J6[select], out=J_rows)
             np.subtract(target.translation, placement.translation, out=err_p)
             if orientation:
                 err_r[:] = pin.log3(target.rotation.dot(placement.rotation.T))

@@ -3,8 +3,11 @@
 ``max(q_min ⊖ q, −v_max·dt) ≤ dq ≤ min(q_max ⊖ q, v_max·dt)`` (DESIGN.md), with each side clipped to
 ``[−v_max·dt, v_max·dt]``. Clipping keeps the box non-empty when a joint starts *outside* its range: the joint
 must then move back toward the range, by ``v_max·dt`` per step or by what is left to reach it, whichever is less.
-Position limits apply to 1-coordinate joints (revolute, prismatic); continuous, spherical and free joints only get
-the velocity bound.
+Position limits bound the coordinates of vector-space joints (revolute, prismatic, helical, universal,
+``JointModelTranslation``, ``SphericalZYX``), where ``q ⊕ dq = q + dq`` makes a position limit a box on ``dq``
+(:func:`qpreach.joints.bounded_coordinates`). A free-flyer (floating base), planar, spherical (quaternion) or
+continuous joint gets velocity bounds only: its configuration is not a vector space, and its position limits (a
+floating base has none) are not boxes in the tangent space. Every tangent component has a velocity bound.
 """
 
 from __future__ import annotations
@@ -12,23 +15,19 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .joints import bounded_coordinates
+
+__all__ = ["JointLimits"]
+
 
 class JointLimits:
     """Position and velocity limits of a model, preprocessed for fast per-step bounds."""
 
     def __init__(self, model: pin.Model, velocity_limit: np.ndarray) -> None:
-        q_idx, v_idx = [], []
-        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-        for jid in range(1, model.njoints):
-            if model.nqs[jid] == 1 and model.nvs[jid] == 1:
-                iq = model.idx_qs[jid]
-                if np.isfinite(lo[iq]) or np.isfinite(hi[iq]):
-                    q_idx.append(iq)
-                    v_idx.append(model.idx_vs[jid])
-        self.q_index = np.array(q_idx, dtype=int)
-        self.v_index = np.array(v_idx, dtype=int)
-        self.q_min = np.array(lo)[self.q_index]
-        self.q_max = np.array(hi)[self.q_index]
+        self.q_index, self.v_index = bounded_coordinates(model)
+        # one side may be Pinocchio's "no limit" (±DBL_MAX): q_min − q stays finite, and the velocity bound wins
+        self.q_min = np.array(model.lowerPositionLimit)[self.q_index]
+        self.q_max = np.array(model.upperPositionLimit)[self.q_index]
         self.velocity = np.asarray(velocity_limit, dtype=float).copy()
         self.velocity_max = float(self.velocity.max())
         # every coordinate is a bounded 1-DOF joint, in order (arms, humans): no index gathering per step

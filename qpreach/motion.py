@@ -24,7 +24,8 @@ import pinocchio as pin
 
 from .atomic import atomic_path, atomic_write_text
 from .exceptions import MotionFileError, UnknownFrameError
-from .robot import Robot, load_robot
+from .joints import length_coordinates
+from .robot import Robot, robot_from_source
 
 FORMAT = "qpreach-motion"
 FORMAT_VERSION = 1
@@ -98,10 +99,7 @@ class Motion:
         if self._robot is None:
             if self.robot is None:
                 raise MotionFileError("this motion has no robot model (captured data): only markers")
-            if "urdf" in self.robot:
-                self._robot = load_robot(self.robot["urdf"])
-            else:
-                self._robot = load_robot(self.robot["name"], **self.robot.get("parameters", {}))
+            self._robot = robot_from_source(self.robot)
         return self._robot
 
     def use_robot(self, robot: Robot) -> None:
@@ -257,11 +255,7 @@ class Motion:
 
         robot = self.load_robot()
         names = self.coordinate_names()
-        prismatic = {
-            robot._q_name(robot.model.idx_qs[j])
-            for j in range(1, robot.model.njoints)
-            if robot.model.joints[j].shortname().removeprefix("JointModel").startswith("P")
-        }
+        prismatic = {names[i] for i in np.flatnonzero(length_coordinates(robot.model))}
         columns = {name: self.q[:, k] for k, name in enumerate(names)}
         return write_mot(path, self.t, columns, in_degrees=True, translational=prismatic, name=robot.name)
 

@@ -49,6 +49,12 @@ POSTURE_COST = 1e-10  # c_p of qpreach; pink and mink get w = √c_p
 TOL = 1e-6  # rad
 
 
+@pytest.fixture(scope="module")
+def robots() -> dict[str, qr.Robot]:
+    """The peers move mimic joints independently (MuJoCo's mimic equality is no mink task): so does qpreach here."""
+    return {name: qr.load_robot(name, mimic=False) for name in ROBOTS}
+
+
 def spec(robot: qr.Robot, q_ref: np.ndarray, posture_gain: float) -> peers.StepSpec:
     return peers.StepSpec(
         frame=robot.end_effector,

@@ -29,7 +29,7 @@ def test_unknown_frame_lists_the_frames(panda):
 
 
 def test_unknown_robot_lists_the_robots():
-    with pytest.raises(qr.UnknownRobotError, match="gepetto_human, human23, panda, ur5"):
+    with pytest.raises(qr.UnknownRobotError, match="gepetto_human, go2, human23, panda"):
         qr.load_robot("pandaa")
 
 
@@ -53,8 +53,8 @@ def test_parameters_only_for_the_human(panda):
 @pytest.mark.parametrize(
     ("q", "message"),
     [
-        (np.full(9, np.nan), "non-finite entries at panda_joint1"),
-        (np.zeros(7), r"shape \(7,\).*expects \(9,\)"),
+        (np.full(8, np.nan), "non-finite entries at panda_joint1"),  # 8: finger_joint2 mimics finger_joint1
+        (np.zeros(7), r"shape \(7,\).*expects \(8,\)"),
     ],
 )
 def test_bad_configuration(panda, q, message):
