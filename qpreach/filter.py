@@ -67,6 +67,26 @@ class SigmaFilter:
         if self.profile not in PROFILES:
             raise UnknownNameError("filter profile", self.profile, PROFILES)
 
+    @classmethod
+    def relative(
+        cls, sigma_scale: float, threshold: float, max_damping: float, profile: str = "quadratic"
+    ) -> SigmaFilter:
+        """A filter whose ε and λ_max are fractions of a singular-value scale of the robot, e.g.
+        :func:`qpreach.calibration.typical_sigma` (the median σ_max of ``J L⁻ᵀ`` over its workspace), so that one
+        setting carries across robots: ``ε = threshold · sigma_scale``, ``λ_max = max_damping · sigma_scale``."""
+        if not isinstance(sigma_scale, int | float | np.floating) or not (
+            np.isfinite(sigma_scale) and sigma_scale > 0
+        ):
+            raise InvalidParameterError(
+                f"SigmaFilter sigma_scale must be finite and > 0, got {sigma_scale!r}"
+            )
+        for name, value in (("threshold", threshold), ("max_damping", max_damping)):
+            if not isinstance(value, int | float | np.floating) or not (np.isfinite(value) and value >= 0):
+                raise InvalidParameterError(
+                    f"SigmaFilter.relative {name} must be a finite fraction >= 0, got {value!r}"
+                )
+        return cls(float(threshold * sigma_scale), float(max_damping * sigma_scale), profile)
+
     @property
     def enabled(self) -> bool:
         """True when the filter damps anything (ε > 0 and λ_max > 0)."""
