@@ -574,14 +574,16 @@ def _is_free_flyer(model: pin.Model, jid: int) -> bool:
 
 
 def default_end_effector(model: pin.Model) -> str:
-    """The last frame (in URDF order) that a joint moves; with a floating base, a joint other than the base
-    when there is one (a base-mounted sensor is no end effector)."""
-    base = {1} if model.njoints > 1 and _is_free_flyer(model, 1) else set()
-    moving = [f for f in reversed(model.frames) if f.parentJoint > 0]
-    for frame in moving:
-        if frame.parentJoint not in base:
-            return frame.name
-    return moving[0].name if moving else model.frames[len(model.frames) - 1].name
+    """The frame at the end of the longest joint chain: the frame moved by the most joints (a floating base not
+    counted), the last in URDF order among equals. A gripper or a foot, not a base-mounted sensor or a wheel."""
+    base = 1 if model.njoints > 1 and _is_free_flyer(model, 1) else -1
+    best, depth = model.frames[len(model.frames) - 1].name, 0
+    for frame in reversed(model.frames):
+        if frame.parentJoint > 0:
+            chain = sum(1 for j in model.supports[frame.parentJoint] if j not in (0, base))
+            if chain > depth:
+                best, depth = frame.name, chain
+    return best
 
 
 def _set_joints(model: pin.Model, values: Mapping[str, float], base: np.ndarray, robot: str) -> np.ndarray:

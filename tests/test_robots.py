@@ -283,6 +283,16 @@ def test_zero_limits_read_as_no_limit():
 # ----------------------------------------------------------------------------------------------- end effector
 
 
+def test_default_end_effector_ends_the_longest_chain():
+    # tiago's last frames are on its wheels and head sensors; a1's imu sits on the trunk
+    for path, expected in (("tiago_description/robots/tiago_no_hand.urdf", "tool"),
+                           ("a1_description/urdf/a1.urdf", "foot")):  # fmt: skip
+        robot = qr.load_robot(ERD / path)
+        joints_moving = {f.name: len(robot.model.supports[f.parentJoint]) - 1 for f in robot.model.frames}
+        assert joints_moving[robot.end_effector] == max(joints_moving.values())
+        assert expected in robot.end_effector.lower(), robot.end_effector
+
+
 def test_default_end_effector_is_on_a_moving_body():
     robot = qr.load_robot(
         ERD / "a1_description/urdf/a1.urdf"
