@@ -1,4 +1,4 @@
-"""The ``qpreach`` command line: ``reproduce``, ``view``, ``bench``, ``analyze``, ``robots``.
+"""The ``qpreach`` command line: ``reproduce``, ``view``, ``bench``, ``analyze``, ``robots``, ``export-osim``.
 
 Each sub-command lives in a module of ``qpreach.apps`` exposing ``configure(parser)`` and ``run(args) -> int``.
 Bad input (any :class:`qpreach.QPReachError`) prints one line on stderr and exits with status 2.
@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("bench", "time one IK step against mink and pink, per QP backend"),
     "analyze": ("analyze", "metrics of every movement of a captured or simulated motion"),
     "robots": ("robots", "load and step every example-robot-data URDF (or the given ones): the robot table"),
+    "export-osim": ("export_osim", "write an OpenSim model (.osim) of the human or a robot"),
 }
 
 
