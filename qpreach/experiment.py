@@ -125,9 +125,12 @@ def _package_file(name: str) -> Path:
 
 
 def available_experiments() -> list[str]:
-    """Names of the experiments shipped in ``tasks/`` (every ``*.toml`` but the tuning)."""
+    """Names of the experiments shipped in ``tasks/`` (every ``*.toml`` but the tuning and the ``study_*`` specs
+    of :mod:`qpreach.study`)."""
     folder = _package_file("")
-    return sorted(p.stem for p in folder.glob("*.toml") if p.stem != "tuning")
+    return sorted(
+        p.stem for p in folder.glob("*.toml") if p.stem != "tuning" and not p.stem.startswith("study_")
+    )
 
 
 def _read_toml(path: Path) -> dict[str, Any]:

@@ -101,6 +101,14 @@ def postures() -> dict[str, dict[str, float]]:
     }
 
 
+def seat_height(stature: float) -> float:
+    """World height (m, z up; negative: below the mid-hip point at the origin) of the seat surface of a subject
+    of ``stature`` (m): ``geometry.toml``'s reference value scaled with stature."""
+    subject = subject_parameters(stature=stature)
+    scale = subject["stature"] / _data("anthropometry")["subject"]["reference_stature"]
+    return float(_data("geometry")["world"]["seat_height"]) * scale
+
+
 def _sides(entry: dict[str, Any]) -> list[str]:
     return entry.get("sides", [""])
 

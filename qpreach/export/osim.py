@@ -27,10 +27,8 @@ limits have no OpenSim counterpart and are not exported.
 from __future__ import annotations
 
 import os
-import tomllib
 import warnings
 from collections.abc import Sequence
-from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -183,14 +181,12 @@ def _euler_xyz(rotation: np.ndarray) -> np.ndarray:
 
 
 def _human23_seat_height(robot: Robot) -> float | None:
-    """Seat surface height (m, world z) of a ``human23`` subject, from the generator's data files."""
+    """Seat surface height (m, world z) of a ``human23`` subject; ``None`` for other robots."""
     if robot.source.get("name") != "human23":
         return None
-    folder = resources.files("qpreach.robots").joinpath("human23")
-    geometry = tomllib.loads(folder.joinpath("geometry.toml").read_text())
-    subject = tomllib.loads(folder.joinpath("anthropometry.toml").read_text())["subject"]
-    stature = robot.source.get("parameters", {}).get("stature", subject["reference_stature"])
-    return float(geometry["world"]["seat_height"]) * stature / subject["reference_stature"]
+    from ..robots import human23
+
+    return human23.seat_height(robot.source["parameters"]["stature"])
 
 
 def _complete_basis(axes: Sequence[np.ndarray]) -> list[np.ndarray]:

@@ -1,0 +1,180 @@
+"""``qpreach study SPEC.toml --out DIR``: a population reach study (subjects × targets) on Dask.
+
+Runs every task of the spec that ``DIR`` does not hold yet (:func:`qpreach.study.run_study`): on a local
+cluster of ``--workers N`` processes (default 2; 0 runs serially without Dask) or on an existing cluster at
+``--scheduler tcp://HOST:PORT``. Writes ``DIR/results.parquet`` (one row per subject × target),
+``DIR/study.json``, ``DIR/summary.md``, ``DIR/envelope.png`` and ``DIR/li_distribution.png``; ``--readme FILE``
+rewrites the README's study section. ``--bench`` times the whole spec from scratch serially, then with 1 and
+2 workers (in temporary folders; the results in ``DIR`` are untouched) and writes ``DIR/bench.json``.
+
+Example (the shipped shelf study: 6 ANSUR II subjects × 35 shelf targets)::
+
+    qpreach study tasks/study_shelf.toml --out docs/study --readme README.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+README_START = "<!-- study:start (written by `qpreach study tasks/study_shelf.toml --out docs/study --readme README.md`) -->"
+README_END = "<!-- study:end -->"
+BENCH_START = "<!-- study-bench:start (written by `qpreach study tasks/study_shelf.toml --out docs/study --bench --readme README.md`) -->"
+BENCH_END = "<!-- study-bench:end -->"
+#: worker counts timed by --bench (0: serial in this process, no Dask)
+BENCH_WORKERS = (0, 1, 2)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("spec", metavar="SPEC.toml", help="study spec (see tasks/study_shelf.toml)")
+    parser.add_argument(
+        "--out", required=True, type=Path, metavar="DIR", help="study folder (resumed if it exists)"
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local Dask workers (default 2; 0: serial, no Dask)",
+    )
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="address of an existing Dask scheduler")
+    parser.add_argument(
+        "--connect-timeout", type=float, default=10.0, metavar="S", help="seconds to wait for the scheduler"
+    )
+    parser.add_argument("--no-figures", action="store_true", help="write the table only")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--bench", action="store_true", help="time the spec with 0, 1 and 2 workers")
+    parser.add_argument("--readme", type=Path, metavar="FILE", help="rewrite this README's study section")
+
+
+def run(args: argparse.Namespace) -> int:
+    from qpreach.exceptions import InvalidParameterError
+    from qpreach.study import load_spec, run_study
+
+    if args.scheduler is not None and args.workers is not None:
+        raise InvalidParameterError(
+            "give --workers (a local cluster) or --scheduler (an existing one), not both"
+        )
+    workers = 2 if args.workers is None else args.workers
+    if workers < 0:
+        raise InvalidParameterError(f"--workers must be ≥ 0 (0: serial, no Dask), got {workers}")
+    if args.readme is not None and not args.readme.is_file():
+        raise InvalidParameterError(f"README {str(args.readme)!r} does not exist")
+    spec = load_spec(args.spec)
+    if args.bench:
+        return _bench(spec, args)
+    result = run_study(
+        spec,
+        args.out,
+        workers=workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        connect_timeout=args.connect_timeout,
+        figures=not args.no_figures,
+    )
+    t = result.timings
+    speed = f": {t['tasks_per_s']:.1f} tasks/s" if t.get("tasks_per_s") else ""
+    print(
+        f"{t['tasks']} tasks ({t['computed']} computed, {t['reused']} reused) on {t['cluster']}{speed}; "
+        f"table {result.table}",
+        file=sys.stderr,
+    )
+    if args.readme is not None:
+        from .reproduce import rewrite_readme
+
+        rewrite_readme(
+            args.readme, _markdown(spec, result, args.out, args.readme.parent), README_START, README_END
+        )
+    return 0
+
+
+def _relative(path: Path, base: Path) -> Path:
+    try:
+        return path.resolve().relative_to(base.resolve())
+    except ValueError:
+        return path.resolve()
+
+
+def _markdown(spec: Any, result: Any, out: Path, base: Path) -> str:
+    from qpreach.study.figures import summary_markdown
+
+    rows = result.rows
+    n_targets, n_subjects = len(spec.targets), len(spec.subjects)
+    lines = [
+        f"`{spec.path if not Path(spec.path).is_absolute() else Path(spec.path).name}`: {n_subjects} subjects × "
+        f"{n_targets} targets, {spec.task} task of `{spec.frame}` from `{spec.start_posture}`, "
+        f"{spec.rate:g} Hz, the shipped tuning. Table: `{_relative(result.table, base)}` ({len(rows)} rows).",
+        "",
+        summary_markdown(rows, spec),
+    ]
+    lines += [f"![{p.stem}]({_relative(p, base)})" for p in result.figures if p.suffix == ".png"]
+    return "\n".join(lines) + "\n"
+
+
+def _bench(spec: Any, args: argparse.Namespace) -> int:
+    import json
+    import os
+    import platform
+    import tempfile
+    import time
+
+    from qpreach.atomic import atomic_write_text
+    from qpreach.study import StudyError, run_study
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for workers in BENCH_WORKERS:
+        with tempfile.TemporaryDirectory(prefix="qpreach-study-bench-") as folder:
+            started = time.perf_counter()
+            result = run_study(spec, folder, workers=workers, progress=not args.no_progress, figures=False)
+            wall = time.perf_counter() - started
+        t = result.timings
+        runs.append({"workers": workers, "wall_s": wall, **t})
+        print(
+            f"{'serial' if workers == 0 else f'{workers} worker(s)'}: {t['tasks']} tasks, wall {wall:.2f} s "
+            f"(cluster start {t['startup_s']:.2f} s), {t['tasks_per_s']:.1f} tasks/s, task median "
+            f"{1e3 * t['task_s_median']:.1f} ms, {t['bytes_in_per_task']:.0f} B in / {t['bytes_out_per_task']:.0f} B "
+            "out per task",
+            file=sys.stderr,
+        )
+    machine = {
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+    }
+    atomic_write_text(
+        args.out / "bench.json", json.dumps({"machine": machine, "runs": runs}, indent=1) + "\n", StudyError
+    )
+    if args.readme is not None:
+        from .reproduce import rewrite_readme
+
+        rewrite_readme(args.readme, _bench_markdown(spec, runs, machine), BENCH_START, BENCH_END)
+    return 0
+
+
+def _bench_markdown(spec: Any, runs: list[dict[str, Any]], machine: dict[str, Any]) -> str:
+    header = [
+        "workers",
+        "wall s",
+        "cluster start s",
+        "tasks/s (computing)",
+        "task median ms",
+        "sent per task",
+        "returned per task",
+    ]
+    lines = [
+        f"Measured by `qpreach study {Path(spec.path).name} --bench` on {machine['cores']} cores, Python "
+        f"{machine['python']} ({runs[0]['tasks']} tasks, each from scratch; a shared, noisy machine):",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
+    for r in runs:
+        lines.append(
+            f"| {'0 (serial, no Dask)' if r['workers'] == 0 else r['workers']} | {r['wall_s']:.2f} | "
+            f"{r['startup_s']:.2f} | {r['tasks_per_s']:.1f} | {1e3 * r['task_s_median']:.1f} | "
+            f"{r['bytes_in_per_task']:.0f} B | {r['bytes_out_per_task']:.0f} B |"
+        )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,213 @@
+"""One task of a study: one subject reaching one target, and the row of the results table it gives.
+
+:func:`run_task` is what a Dask worker runs. It builds its own human (``load_robot``: no Pinocchio object
+crosses processes), tracks the reach with :func:`qpreach.experiment.run_experiment` (the same IK, tuning and
+metrics as the paper's experiments) and returns plain data: a row of numbers, booleans and strings.
+A task is a few hundred bytes of plain data in, a row of about a kilobyte out.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import warnings
+from typing import Any, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from .. import __version__, metrics
+from ..exceptions import QPReachError
+from ..experiment import Experiment, Target, Tuning, run_experiment
+from ..robot import Robot, load_robot
+from ..tracking import ReachWarning
+from .spec import StudySpec, StudyTarget, Subject
+
+__all__ = [
+    "ReachSettings",
+    "StudyTask",
+    "joint_limit_margin",
+    "run_task",
+    "study_tasks",
+    "weighted_path_length",
+]
+
+
+class ReachSettings(NamedTuple):
+    """How every reach of a study is driven (from the spec)."""
+
+    task: str
+    frame: str
+    start_posture: str
+    rate: float
+    duration: float | None
+    mean_speed: float | None
+    min_duration: float
+    settle_max: float
+    heading: float
+
+
+class StudyTask(NamedTuple):
+    """``subject`` reaching ``target`` (world position ``goal``, m) with ``settings`` and ``tuning``.
+
+    ``id`` names the task (``<subject>__<target>``); ``key`` is a fingerprint of everything the result depends
+    on (subject, goal, settings, tuning, qpreach version): a finished part is reused only if its key matches.
+    """
+
+    id: str
+    key: str
+    subject: Subject
+    target: StudyTarget
+    goal: tuple[float, float, float]
+    settings: ReachSettings
+    tuning: Tuning
+
+
+def study_tasks(spec: StudySpec) -> list[StudyTask]:
+    """Every subject × target of ``spec``, subjects in spec order, targets in spec order within each."""
+    settings = ReachSettings(
+        spec.task,
+        spec.frame,
+        spec.start_posture,
+        spec.rate,
+        spec.duration,
+        spec.mean_speed,
+        spec.min_duration,
+        spec.settle_max,
+        spec.heading,
+    )
+    tasks = []
+    for subject in spec.subjects:
+        for target in spec.targets:
+            goal = tuple(float(x) for x in target.world(subject))
+            fingerprint = {
+                "qpreach": __version__,
+                "subject": [subject.stature, subject.mass],
+                "goal": goal,
+                "settings": settings._asdict(),
+                "tuning": spec.tuning.as_dict(),
+            }
+            key = hashlib.sha256(json.dumps(fingerprint, sort_keys=True).encode()).hexdigest()[:20]
+            tasks.append(
+                StudyTask(f"{subject.name}__{target.name}", key, subject, target, goal, settings, spec.tuning)
+            )
+    return tasks
+
+
+#: A joint this close (rad or m) to a limit at the end of a reach is reported at that limit.
+AT_LIMIT = 1e-3
+
+
+def _limit_margins(robot: Robot, q_path: np.ndarray) -> np.ndarray:
+    """Distance (T, nq) of each coordinate to the nearer of its limits (``inf`` for unbounded ones)."""
+    lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    margins = np.minimum(q_path - lo, hi - q_path)
+    margins[:, ~(np.isfinite(lo) & np.isfinite(hi))] = np.inf
+    return margins
+
+
+def joint_limit_margin(robot: Robot, q_path: np.ndarray) -> tuple[float, str]:
+    """Smallest distance (rad or m) of any bounded joint to either of its limits over ``q_path`` (T, nq),
+    and that joint's name; negative if a limit was crossed."""
+    margins = _limit_margins(robot, q_path)
+    k = int(np.argmin(margins.min(axis=0)))
+    return float(margins[:, k].min()), robot._q_name(k)
+
+
+def weighted_path_length(robot: Robot, q_path: np.ndarray, metric: str) -> float:
+    """Joint-space path length ``Σ √(Δqᵀ W Δq)`` in the step's metric: ``W = M(q)·n/tr M(q)`` for
+    ``"inertia"`` (trapezoidal over the samples, :func:`qpreach.metrics.joint_path_length`), ``I`` otherwise."""
+    if metric != "inertia":
+        return metrics.joint_path_length(q_path)
+    model, data = robot.model, robot.model.createData()
+    weights = np.empty((len(q_path), model.nv, model.nv))
+    for k, q in enumerate(q_path):
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
+        weights[k] = M * (model.nv / np.trace(M))
+    return metrics.joint_path_length(q_path, weights)
+
+
+def _experiment(task: StudyTask) -> Experiment:
+    s = task.settings
+    heading = task.settings.heading if s.task == "pose" else None
+    target = Target(task.target.name, np.array(task.goal), heading)
+    return Experiment(
+        name=task.id,
+        title="",
+        paper="",
+        robot="human23",
+        start_posture=s.start_posture,
+        frame=s.frame,
+        task=s.task,
+        rate=s.rate,
+        settle_max=s.settle_max,
+        targets={target.name: target},
+        sequence=[target.name],
+        approach=False,
+        duration=s.duration,
+        mean_speed=s.mean_speed,
+        min_duration=s.min_duration,
+        reference_heading=0.0,
+        robot_parameters={"stature": task.subject.stature, "mass": task.subject.mass},
+    )
+
+
+def _identity(task: StudyTask) -> dict[str, Any]:
+    subject, target = task.subject, task.target
+    return {
+        "task": task.id,
+        "subject": subject.name,
+        "sex": subject.sex,
+        "percentile": subject.percentile,
+        "stature_m": subject.stature,
+        "mass_kg": subject.mass,
+        "target": target.name,
+        "row": target.row,
+        "column": target.column,
+        "u_m": target.u,
+        "v_m": target.v,
+        "target_x": task.goal[0],
+        "target_y": task.goal[1],
+        "target_z": task.goal[2],
+    }
+
+
+def run_task(task: StudyTask) -> tuple[dict[str, Any], float]:
+    """Track one reach and measure it; returns ``(row, seconds of computation)``.
+
+    The row holds the task's identity (subject, target, goal), every key of
+    :func:`qpreach.metrics.movement_metrics` (over the reach and its settling), ``reached``, the final position
+    and orientation errors (m, rad), the planned ``reach_duration`` (s), the smallest joint-limit margin and its
+    joint, the joint-space path length in the step's metric, the smallest singular value of ``J L⁻ᵀ`` at the last
+    step (below the filter's threshold the hand is held back near a singularity, typically the stretched arm)
+    and the joints within :data:`AT_LIMIT` of a limit at the end (comma-separated), and ``error``: ``None``, or
+    the message of a :class:`~qpreach.QPReachError` that stopped the reach (then the measurements are missing
+    and ``reached`` is false).
+    """
+    start = time.perf_counter()
+    row = _identity(task)
+    try:
+        robot = load_robot("human23", stature=task.subject.stature, mass=task.subject.mass)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ReachWarning)  # an unreached target is a result, in the row
+            result = run_experiment(_experiment(task), task.tuning, robot=robot)
+        movement, values = result.movements[0]
+        window = result.motion.q[movement.start : movement.settle + 1]
+        margin, joint = joint_limit_margin(robot, result.motion.q)
+        final = result.motion.q[-1:]
+        at_limit = [robot._q_name(i) for i in np.flatnonzero(_limit_margins(robot, final)[0] <= AT_LIMIT)]
+        row.update({k: v for k, v in values.items() if k not in ("label", "approach")})
+        row.update(
+            reach_duration=movement.duration,
+            min_limit_margin=margin,
+            min_limit_margin_joint=joint,
+            joint_path_length=weighted_path_length(robot, window, task.tuning.metric),
+            final_sigma_min=float(result.motion.sigma[-1].min()),
+            final_joints_at_limit=",".join(at_limit),
+            error=None,
+        )
+    except QPReachError as exc:
+        row.update(reached=False, error=f"{type(exc).__name__}: {exc}")
+    return row, time.perf_counter() - start
