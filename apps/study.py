@@ -104,8 +104,8 @@ def _markdown(spec: Any, result: Any, out: Path, base: Path) -> str:
     n_targets, n_subjects = len(spec.targets), len(spec.subjects)
     lines = [
         f"`{spec.path if not Path(spec.path).is_absolute() else Path(spec.path).name}`: {n_subjects} subjects × "
-        f"{n_targets} targets, {spec.task} task of `{spec.frame}` from `{spec.start_posture}`, "
-        f"{spec.rate:g} Hz, the shipped tuning. Table: `{_relative(result.table, base)}` ({len(rows)} rows).",
+        f"{n_targets} targets, {spec.reach.task} task of `{spec.reach.frame}` from `{spec.reach.start_posture}`, "
+        f"{spec.reach.rate:g} Hz, tuning `{Path(spec.tuning_path).name if spec.tuning_path else 'tasks/tuning.toml'}`. Table: `{_relative(result.table, base)}` ({len(rows)} rows).",
         "",
         summary_markdown(rows, spec),
     ]

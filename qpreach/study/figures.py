@@ -79,7 +79,7 @@ def envelope_map(rows: Sequence[dict[str, Any]], spec: StudySpec) -> Any:
         ax.set_visible(False)
     if mappable is not None:
         fig.colorbar(mappable, ax=axes, label="linearity index (%)", shrink=0.8)
-    fig.suptitle(f"{spec.title or spec.name}: reach envelope ({spec.task} task, {spec.frame})")
+    fig.suptitle(f"{spec.title or spec.name}: reach envelope ({spec.reach.task} task, {spec.reach.frame})")
     return fig
 
 

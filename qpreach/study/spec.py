@@ -49,7 +49,7 @@ from ..experiment import Tuning, load_tuning
 from ..robot import load_robot
 from .population import SEXES, available_populations, percentile_subject
 
-__all__ = ["StudySpec", "StudyTarget", "Subject", "load_spec"]
+__all__ = ["ReachSettings", "StudySpec", "StudyTarget", "Subject", "load_spec"]
 
 TASK_KINDS = ("position", "pose")
 REFERENCES = ("seat", "world")
@@ -115,13 +115,10 @@ class StudyTarget(NamedTuple):
         return position
 
 
-@dataclass(frozen=True)
-class StudySpec:
-    """A parsed study spec (see the module documentation for the file format)."""
+class ReachSettings(NamedTuple):
+    """How every reach of a study is driven: task kind and frame, start posture, control rate (Hz), duration
+    (s) or mean speed (m/s) with its minimum duration (s), longest settling (s), heading (rad, pose tasks)."""
 
-    name: str
-    title: str
-    path: str
     task: str
     frame: str
     start_posture: str
@@ -130,12 +127,22 @@ class StudySpec:
     mean_speed: float | None
     min_duration: float
     settle_max: float
+    heading: float
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A parsed study spec (see the module documentation for the file format)."""
+
+    name: str
+    title: str
+    path: str
+    reach: ReachSettings
     tuning: Tuning
     tuning_path: str
     population: str
     subjects: tuple[Subject, ...]
     targets: tuple[StudyTarget, ...]
-    heading: float  # rad
 
     def as_dict(self) -> dict[str, Any]:
         """Plain data (JSON-ready) describing the spec."""
@@ -143,18 +150,10 @@ class StudySpec:
             "name": self.name,
             "title": self.title,
             "path": self.path,
-            "task": self.task,
-            "frame": self.frame,
-            "start_posture": self.start_posture,
-            "rate_hz": self.rate,
-            "duration_s": self.duration,
-            "mean_speed_m_s": self.mean_speed,
-            "min_duration_s": self.min_duration,
-            "settle_max_s": self.settle_max,
+            "reach": self.reach._asdict(),
             "tuning": self.tuning.as_dict(),
             "tuning_path": self.tuning_path,
             "population": self.population,
-            "heading_deg": float(np.degrees(self.heading)),
             "subjects": [s._asdict() for s in self.subjects],
             "targets": [t._asdict() for t in self.targets],
         }
@@ -333,18 +332,20 @@ def load_spec(path: str | os.PathLike[str]) -> StudySpec:
         name=_name(data["name"], "study", where),
         title=data.get("title", ""),
         path=str(path),
-        task=task,
-        frame=frame,
-        start_posture=posture,
-        rate=_positive(data.get("rate_hz", 100.0), "rate_hz", where),
-        duration=None if duration is None else _positive(duration, "duration_s", where),
-        mean_speed=None if speed is None else _positive(speed, "mean_speed_m_s", where),
-        min_duration=_positive(data.get("min_duration_s", 0.5), "min_duration_s", where),
-        settle_max=_positive(data.get("settle_max_s", 1.0), "settle_max_s", where),
+        reach=ReachSettings(
+            task=task,
+            frame=frame,
+            start_posture=posture,
+            rate=_positive(data.get("rate_hz", 100.0), "rate_hz", where),
+            duration=None if duration is None else _positive(duration, "duration_s", where),
+            mean_speed=None if speed is None else _positive(speed, "mean_speed_m_s", where),
+            min_duration=_positive(data.get("min_duration_s", 0.5), "min_duration_s", where),
+            settle_max=_positive(data.get("settle_max_s", 1.0), "settle_max_s", where),
+            heading=heading,
+        ),
         tuning=tuning,
         tuning_path="" if tuning_path is None else str(tuning_path),
         population=population,
         subjects=tuple(subjects),
         targets=tuple(targets),
-        heading=heading,
     )

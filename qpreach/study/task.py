@@ -22,30 +22,15 @@ from ..exceptions import QPReachError
 from ..experiment import Experiment, Target, Tuning, run_experiment
 from ..robot import Robot, load_robot
 from ..tracking import ReachWarning
-from .spec import StudySpec, StudyTarget, Subject
+from .spec import ReachSettings, StudySpec, StudyTarget, Subject
 
 __all__ = [
-    "ReachSettings",
     "StudyTask",
     "joint_limit_margin",
     "run_task",
     "study_tasks",
     "weighted_path_length",
 ]
-
-
-class ReachSettings(NamedTuple):
-    """How every reach of a study is driven (from the spec)."""
-
-    task: str
-    frame: str
-    start_posture: str
-    rate: float
-    duration: float | None
-    mean_speed: float | None
-    min_duration: float
-    settle_max: float
-    heading: float
 
 
 class StudyTask(NamedTuple):
@@ -66,17 +51,7 @@ class StudyTask(NamedTuple):
 
 def study_tasks(spec: StudySpec) -> list[StudyTask]:
     """Every subject × target of ``spec``, subjects in spec order, targets in spec order within each."""
-    settings = ReachSettings(
-        spec.task,
-        spec.frame,
-        spec.start_posture,
-        spec.rate,
-        spec.duration,
-        spec.mean_speed,
-        spec.min_duration,
-        spec.settle_max,
-        spec.heading,
-    )
+    settings = spec.reach
     tasks = []
     for subject in spec.subjects:
         for target in spec.targets:
