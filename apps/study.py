@@ -97,13 +97,18 @@ def _relative(path: Path, base: Path) -> Path:
         return path.resolve()
 
 
+def _spec_name(spec: Any) -> str:
+    """The spec's path as given, or its file name if that path is absolute (no machine paths in a README)."""
+    return spec.path if not Path(spec.path).is_absolute() else Path(spec.path).name
+
+
 def _markdown(spec: Any, result: Any, out: Path, base: Path) -> str:
     from qpreach.study.figures import summary_markdown
 
     rows = result.rows
     n_targets, n_subjects = len(spec.targets), len(spec.subjects)
     lines = [
-        f"`{spec.path if not Path(spec.path).is_absolute() else Path(spec.path).name}`: {n_subjects} subjects × "
+        f"`{_spec_name(spec)}`: {n_subjects} subjects × "
         f"{n_targets} targets, {spec.reach.task} task of `{spec.reach.frame}` from `{spec.reach.start_posture}`, "
         f"{spec.reach.rate:g} Hz, tuning `{Path(spec.tuning_path).name if spec.tuning_path else 'tasks/tuning.toml'}`. Table: `{_relative(result.table, base)}` ({len(rows)} rows).",
         "",
@@ -116,14 +121,16 @@ def _markdown(spec: Any, result: Any, out: Path, base: Path) -> str:
 def _bench(spec: Any, args: argparse.Namespace) -> int:
     import json
     import os
-    import platform
     import tempfile
     import time
 
     from qpreach.atomic import atomic_write_text
     from qpreach.study import StudyError, run_study
 
+    from .bench_scenes import machine as describe_machine
+
     args.out.mkdir(parents=True, exist_ok=True)
+    load = [os.getloadavg()[0]]
     runs = []
     for workers in BENCH_WORKERS:
         with tempfile.TemporaryDirectory(prefix="qpreach-study-bench-") as folder:
@@ -132,21 +139,17 @@ def _bench(spec: Any, args: argparse.Namespace) -> int:
             wall = time.perf_counter() - started
         t = result.timings
         runs.append({"workers": workers, "wall_s": wall, **t})
+        load.append(os.getloadavg()[0])
         print(
             f"{'serial' if workers == 0 else f'{workers} worker(s)'}: {t['tasks']} tasks, wall {wall:.2f} s "
             f"(cluster start {t['startup_s']:.2f} s), {t['tasks_per_s']:.1f} tasks/s, task median "
-            f"{1e3 * t['task_s_median']:.1f} ms, {t['bytes_in_per_task']:.0f} B in / {t['bytes_out_per_task']:.0f} B "
-            "out per task",
+            f"{1e3 * t['task_wall_s_median']:.1f} ms elapsed, {1e3 * t['task_cpu_s_median']:.1f} ms CPU, "
+            f"{t['bytes_in_per_task']:.0f} B in / {t['bytes_out_per_task']:.0f} B out per task",
             file=sys.stderr,
         )
-    machine = {
-        "cpu": platform.processor() or platform.machine(),
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-    }
-    atomic_write_text(
-        args.out / "bench.json", json.dumps({"machine": machine, "runs": runs}, indent=1) + "\n", StudyError
-    )
+    machine = {**describe_machine(), "load_average_1min": load}
+    text = json.dumps({"machine": machine, "runs": runs}, indent=1) + "\n"
+    atomic_write_text(args.out / "bench.json", text, StudyError)
     if args.readme is not None:
         from .reproduce import rewrite_readme
 
@@ -160,13 +163,17 @@ def _bench_markdown(spec: Any, runs: list[dict[str, Any]], machine: dict[str, An
         "wall s",
         "cluster start s",
         "tasks/s (computing)",
-        "task median ms",
+        "task elapsed ms (median)",
+        "task CPU ms (median)",
         "sent per task",
         "returned per task",
     ]
+    load = ", ".join(f"{x:.1f}" for x in machine["load_average_1min"])
     lines = [
-        f"Measured by `qpreach study {Path(spec.path).name} --bench` on {machine['cores']} cores, Python "
-        f"{machine['python']} ({runs[0]['tasks']} tasks, each from scratch; a shared, noisy machine):",
+        f"Measured by `qpreach study {_spec_name(spec)} --bench` on {machine['cpu']} ({machine['cores']} "
+        f"cores), Python {machine['python']}: {runs[0]['tasks']} tasks, each run from scratch. The machine was "
+        f"shared (1-minute load average before the first run and after each: {load}), so elapsed times and "
+        "rates are noisy; the CPU time of a task is its own cost.",
         "",
         "| " + " | ".join(header) + " |",
         "|" + "---|" * len(header),
@@ -174,7 +181,8 @@ def _bench_markdown(spec: Any, runs: list[dict[str, Any]], machine: dict[str, An
     for r in runs:
         lines.append(
             f"| {'0 (serial, no Dask)' if r['workers'] == 0 else r['workers']} | {r['wall_s']:.2f} | "
-            f"{r['startup_s']:.2f} | {r['tasks_per_s']:.1f} | {1e3 * r['task_s_median']:.1f} | "
-            f"{r['bytes_in_per_task']:.0f} B | {r['bytes_out_per_task']:.0f} B |"
+            f"{r['startup_s']:.2f} | {r['tasks_per_s']:.1f} | {1e3 * r['task_wall_s_median']:.1f} | "
+            f"{1e3 * r['task_cpu_s_median']:.1f} | {r['bytes_in_per_task']:.0f} B | "
+            f"{r['bytes_out_per_task']:.0f} B |"
         )
     return "\n".join(lines) + "\n"

@@ -362,3 +362,25 @@ def test_joint_limit_margin_and_weighted_path_length():
     path = start + np.linspace(0.0, 1.0, 201)[:, None] * d
     assert weighted_path_length(robot, path, "inertia") == pytest.approx(exact, rel=1e-4)
     assert weighted_path_length(robot, path, "identity") == pytest.approx(np.linalg.norm(d), rel=1e-12)
+
+
+@pytest.mark.slow
+def test_bench_times_serial_one_and_two_workers(folder, capsys):
+    import json
+
+    from qpreach.apps.study import BENCH_END, BENCH_START
+
+    readme = folder / "BENCH.md"
+    readme.write_text(f"{BENCH_START}\n{BENCH_END}\n")
+    out = folder / "bench"
+    argv = ["study", str(write_spec(folder)), "--out", str(out), "--bench", "--no-progress"]
+    assert main([*argv, "--readme", str(readme)]) == 0
+    runs = json.loads((out / "bench.json").read_text())["runs"]
+    assert [r["workers"] for r in runs] == [0, 1, 2]
+    for run in runs:
+        assert run["computed"] == 8 and run["reused"] == 0  # each run from scratch
+        assert 0 < run["task_cpu_s_median"] and 100 < run["bytes_in_per_task"] < 10_000
+    assert not (out / "results.parquet").exists()  # the timed runs go to temporary folders
+    rows = [line for line in readme.read_text().splitlines() if line.startswith("| ")]
+    assert len(rows) == 4 and rows[1].startswith("| 0 (serial, no Dask) |")
+    capsys.readouterr()

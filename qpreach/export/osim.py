@@ -18,8 +18,8 @@ The model carries what a reach motion needs to be played and analysed in OpenSim
   ``.vtp``) by path; other meshes are left out and counted in a warning.
 
 Conventions: OpenSim's ground frame **is** qpreach's world frame, z up, x forward, y to the subject's left
-(DESIGN.md), with gravity ``(0, 0, −9.81)`` m/s² (OpenSim's GUI opens looking along −z of a y-up world: turn the
-view). For ``human23`` the ground carries a ``seat`` frame at the seat surface, ``seat_height`` of
+(DESIGN.md), with gravity ``(0, 0, −9.81)`` m/s² (OpenSim's GUI assumes y up: the model first shows lying on its back
+until the view is turned). For ``human23`` the ground carries a ``seat`` frame at the seat surface, ``seat_height`` of
 ``robots/human23/geometry.toml`` (scaled with stature) below the mid-hip point at the origin. Joint velocity
 limits have no OpenSim counterpart and are not exported.
 """
@@ -306,6 +306,9 @@ def to_osim(
     markers = marker_frames(robot) if markers is None else list(markers)
     for name in markers:
         robot.frame_id(name)
+    repeated = sorted({name for name in markers if markers.count(name) > 1})
+    if repeated:
+        raise ExportError(f"marker frames repeated: {', '.join(repeated)}")
     groups = joint_groups(robot)
 
     out = osim.Model()

@@ -98,8 +98,8 @@ def _finished(parts: Path, task: StudyTask) -> dict[str, Any] | None:
     return record
 
 
-def _write_part(parts: Path, task: StudyTask, row: dict[str, Any], seconds: float) -> None:
-    record = {"task": task.id, "key": task.key, "seconds": seconds, "row": row}
+def _write_part(parts: Path, task: StudyTask, row: dict[str, Any], timing: dict[str, float]) -> None:
+    record = {"task": task.id, "key": task.key, "timing": timing, "row": row}
     atomic_write_text(parts / f"{task.id}.json", json.dumps(record, allow_nan=True) + "\n", StudyError)
 
 
@@ -144,7 +144,8 @@ def _dask(client: Any, tasks: list[StudyTask]) -> Iterator[tuple[StudyTask, tupl
     from dask.distributed import as_completed
 
     futures = {
-        client.submit(run_task, task, key=f"qpreach-study-{task.key}", pure=False): task for task in tasks
+        client.submit(run_task, task, key=f"qpreach-study-{task.id}-{task.key}", pure=False): task
+        for task in tasks
     }
     for future in as_completed(futures):
         try:
@@ -222,27 +223,30 @@ def run_study(
             timings["cluster"], timings["workers"], runner = "serial", 0, _serial(todo)
         timings["startup_s"] = time.perf_counter() - started
         computing = time.perf_counter()
-        for task, (row, seconds) in runner:
-            _write_part(parts, task, row, seconds)
-            done[task.id] = {"row": row, "seconds": seconds}
-            sizes.append((len(pickle.dumps(task)), len(pickle.dumps((row, seconds)))))
+        for task, (row, timing) in runner:
+            _write_part(parts, task, row, timing)
+            done[task.id] = {"row": row, "timing": timing}
+            sizes.append((len(pickle.dumps(task)), len(pickle.dumps((row, timing)))))
             bar.update(1)
             if on_task is not None:
                 on_task(task.id)
         timings["compute_s"] = time.perf_counter() - computing
     bar.close()
     if todo:
-        seconds = sorted(done[t.id]["seconds"] for t in todo)
+        wall = sorted(done[t.id]["timing"]["wall_s"] for t in todo)
+        cpu = sorted(done[t.id]["timing"]["cpu_s"] for t in todo)
         timings.update(
             tasks_per_s=len(todo) / timings["compute_s"] if timings["compute_s"] > 0 else None,
-            task_s_median=seconds[len(seconds) // 2],
-            task_s_mean=sum(seconds) / len(seconds),
+            task_wall_s_median=wall[len(wall) // 2],
+            task_cpu_s_median=cpu[len(cpu) // 2],
+            task_cpu_s_mean=sum(cpu) / len(cpu),
             bytes_in_per_task=sum(s[0] for s in sizes) / len(sizes),
             bytes_out_per_task=sum(s[1] for s in sizes) / len(sizes),
         )
     rows = [done[task.id]["row"] for task in tasks]
     table = _table(rows, spec, out / TABLE)
-    result = StudyResult(table, [t.id for t in todo], [t.id for t in tasks if t not in todo], timings)
+    computed = {t.id for t in todo}
+    result = StudyResult(table, [t.id for t in todo], [t.id for t in tasks if t.id not in computed], timings)
     record = {"spec": spec.as_dict(), "timings": timings}
     atomic_write_text(out / "study.json", json.dumps(record, indent=1) + "\n", StudyError)
     if figures:

@@ -149,8 +149,9 @@ def _identity(task: StudyTask) -> dict[str, Any]:
     }
 
 
-def run_task(task: StudyTask) -> tuple[dict[str, Any], float]:
-    """Track one reach and measure it; returns ``(row, seconds of computation)``.
+def run_task(task: StudyTask) -> tuple[dict[str, Any], dict[str, float]]:
+    """Track one reach and measure it; returns ``(row, timing)``, timing ``{"wall_s": ..., "cpu_s": ...}``
+    (elapsed and CPU time of this thread: the task's own cost, whatever else the machine runs).
 
     The row holds the task's identity (subject, target, goal), every key of
     :func:`qpreach.metrics.movement_metrics` (over the reach and its settling), ``reached``, the final position
@@ -161,7 +162,7 @@ def run_task(task: StudyTask) -> tuple[dict[str, Any], float]:
     the message of a :class:`~qpreach.QPReachError` that stopped the reach (then the measurements are missing
     and ``reached`` is false).
     """
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.thread_time()
     row = _identity(task)
     try:
         robot = load_robot("human23", stature=task.subject.stature, mass=task.subject.mass)
@@ -185,4 +186,4 @@ def run_task(task: StudyTask) -> tuple[dict[str, Any], float]:
         )
     except QPReachError as exc:
         row.update(reached=False, error=f"{type(exc).__name__}: {exc}")
-    return row, time.perf_counter() - start
+    return row, {"wall_s": time.perf_counter() - start, "cpu_s": time.thread_time() - cpu}
