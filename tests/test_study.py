@@ -321,6 +321,8 @@ def test_figures_summary_and_readme(folder, serial, capsys):
         name = "female_p05" if subject == "female P5" else "tall"
         reached = sum(r["reached"] for r in rows if r["subject"] == name)
         assert f"| {reached}/4 |" in line
+    missed = sum(not r["reached"] for r in rows)
+    assert (f"Not reached: {missed} of 8;" in summary) if missed else ("Every target reached." in summary)
     readme = folder / "README.md"
     from qpreach.apps.study import README_END, README_START
 

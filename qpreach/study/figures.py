@@ -169,7 +169,37 @@ def summary_markdown(rows: Sequence[dict[str, Any]], spec: StudySpec) -> str:
             )
             + " |"
         )
+    lines += ["", _misses(rows, spec)]
     return "\n".join(lines) + "\n"
+
+
+def _misses(rows: Sequence[dict[str, Any]], spec: StudySpec) -> str:
+    """Why the targets not reached were missed: a joint at its limit at the end, or the filter holding back a
+    hand whose smallest singular value ended below the threshold ε, or neither."""
+    missed = [r for r in rows if not r["reached"]]
+    if not missed:
+        return "Every target reached."
+    epsilon = spec.tuning.filter.threshold
+    at_limit = [r for r in missed if r.get("final_joints_at_limit")]
+    filtered = [
+        r
+        for r in missed
+        if not r.get("final_joints_at_limit") and (r.get("final_sigma_min") or 0.0) < epsilon
+    ]
+    joints: dict[str, int] = {}
+    for r in at_limit:
+        for joint in r["final_joints_at_limit"].split(","):
+            joints[joint] = joints.get(joint, 0) + 1
+    common = ", ".join(f"`{j}` {n}" for j, n in sorted(joints.items(), key=lambda kv: -kv[1])[:3])
+    errored = sum(1 for r in missed if r.get("error"))
+    return (
+        f"Not reached: {len(missed)} of {len(rows)}; at the end {len(at_limit)} with a joint at its limit "
+        f"({common or 'none'}), {len(filtered)} with no joint at a limit and the smallest singular value below "
+        f"ε = {epsilon:g} (the filter holds the nearly stretched arm back), "
+        f"{len(missed) - len(at_limit) - len(filtered)} otherwise"
+        + (f" ({errored} stopped by an error)" if errored else "")
+        + "."
+    )
 
 
 def write_figures(rows: Sequence[dict[str, Any]], spec: StudySpec, out: Path) -> list[Path]:
