@@ -326,11 +326,11 @@ def test_figures_summary_and_readme(folder, serial, capsys):
     readme = folder / "README.md"
     from qpreach.apps.study import README_END, README_START
 
-    readme.write_text(f"# x\n\n{README_START}\nold\n{README_END}\n\nafter\n")
+    readme.write_text(f"# x\n\n{README_START}\nOLD SECTION\n{README_END}\n\nafter\n")
     argv = ["study", str(write_spec(folder)), "--out", str(out), "--workers", "0", "--no-progress"]
     assert main([*argv, "--readme", str(readme)]) == 0
     text = readme.read_text()
-    assert "old" not in text and "| female P5 |" in text and "![envelope](serial/envelope.png)" in text
+    assert "OLD SECTION" not in text and "| female P5 |" in text and "![envelope](serial/envelope.png)" in text
     assert text.endswith("after\n")
     assert "8 tasks (0 computed, 8 reused) on serial" in capsys.readouterr().err
 
