@@ -330,7 +330,9 @@ def test_figures_summary_and_readme(folder, serial, capsys):
     argv = ["study", str(write_spec(folder)), "--out", str(out), "--workers", "0", "--no-progress"]
     assert main([*argv, "--readme", str(readme)]) == 0
     text = readme.read_text()
-    assert "OLD SECTION" not in text and "| female P5 |" in text and "![envelope](serial/envelope.png)" in text
+    assert (
+        "OLD SECTION" not in text and "| female P5 |" in text and "![envelope](serial/envelope.png)" in text
+    )
     assert text.endswith("after\n")
     assert "8 tasks (0 computed, 8 reused) on serial" in capsys.readouterr().err
 
