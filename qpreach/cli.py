@@ -1,5 +1,4 @@
-"""The ``qpreach`` command line: ``reproduce``, ``view``, ``bench``, ``analyze``, ``robots``, ``export-osim``,
-``study``.
+"""The ``qpreach`` command line: reproduce, view, bench, analyze, robots, export-osim, study.
 
 Each sub-command lives in a module of ``qpreach.apps`` exposing ``configure(parser)`` and ``run(args) -> int``.
 Bad input (any :class:`qpreach.QPReachError`) prints one line on stderr and exits with status 2.

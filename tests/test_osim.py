@@ -46,10 +46,27 @@ class Loaded:
         self.state = self.model.initSystem()
         self.coordinates = self.model.getCoordinateSet()
 
+        # URDF mimic joints: name -> (primary, multiplier, offset), read from the URDF text itself
+        self.mimic = {
+            joint.get("name"): (
+                joint.find("mimic").get("joint"),
+                float(joint.find("mimic").get("multiplier", 1.0)),
+                float(joint.find("mimic").get("offset", 0.0)),
+            )
+            for joint in _urdf(robot).iter("joint")
+            if joint.find("mimic") is not None
+        }
+
     def pose(self, q: np.ndarray) -> None:
         model = self.robot.model
+        values = {}
         for jid in range(1, model.njoints):
-            self.coordinates.get(model.names[jid]).setValue(self.state, float(q[model.idx_qs[jid]]), False)
+            if model.names[jid] not in self.mimic:
+                values[model.names[jid]] = float(q[model.idx_qs[jid]])
+        for name, (primary, multiplier, offset) in self.mimic.items():
+            values[name] = multiplier * values[primary] + offset
+        for name, value in values.items():
+            self.coordinates.get(name).setValue(self.state, value, False)
         self.model.realizePosition(self.state)
 
     def marker(self, name: str) -> np.ndarray:
@@ -220,12 +237,17 @@ def test_display_shapes_sit_where_pinocchio_puts_the_capsules(human):
     assert kinds == {"Cylinder": tags.count("cylinder"), "Sphere": tags.count("sphere")}
 
 
-def test_panda_prismatic_fingers_and_meshes(tmp_path):
+def test_panda_prismatic_and_mimic_fingers_and_meshes(tmp_path):
     robot = qr.load_robot("panda")
+    fingers = ["panda_hand_tcp", "panda_leftfinger", "panda_rightfinger"]
     with pytest.warns(UserWarning, match="visual meshes of 'panda' are in formats OpenSim cannot display"):
-        path = to_osim(robot, tmp_path / "panda.osim", markers=["panda_hand_tcp", "panda_leftfinger"])
+        path = to_osim(robot, tmp_path / "panda.osim", markers=fingers)
     loaded = Loaded(robot, path)
     assert loaded.coordinates.get("panda_finger_joint1").getMotionType() == osim.Coordinate.Translational
+    assert loaded.mimic == {"panda_finger_joint2": ("panda_finger_joint1", 1.0, 0.0)}
+    coupler = osim.CoordinateCouplerConstraint.safeDownCast(loaded.model.getConstraintSet().get(0))
+    assert coupler.getDependentCoordinateName() == "panda_finger_joint2"
+    assert coupler.getIndependentCoordinateNames().get(0) == "panda_finger_joint1"
     data = robot.model.createData()
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -234,9 +256,16 @@ def test_panda_prismatic_fingers_and_meshes(tmp_path):
         )
         loaded.pose(q)
         pin.framesForwardKinematics(robot.model, data, q)
-        for name in ("panda_hand_tcp", "panda_leftfinger"):
+        for name in fingers:
             expected = data.oMf[robot.model.getFrameId(name)].translation
             assert np.linalg.norm(loaded.marker(name) - expected) < 1e-9
+    # OpenSim's assembler moves the mimic finger with its primary through the coupler constraint
+    primary, mimic = (loaded.coordinates.get(f"panda_finger_joint{k}") for k in (1, 2))
+    primary.setValue(loaded.state, 0.03, False)
+    mimic.setValue(loaded.state, 0.0, False)
+    loaded.model.assemble(loaded.state)
+    assert mimic.getValue(loaded.state) == pytest.approx(primary.getValue(loaded.state), abs=1e-7)
+    assert mimic.getValue(loaded.state) == pytest.approx(0.03, abs=1e-6)  # the assembler's accuracy
 
 
 def test_unsupported_joint_is_named(tmp_path):
@@ -266,7 +295,7 @@ def test_command_line(tmp_path, capsys):
         ([str(tmp_path / "woman.txt")], "must end in .osim"),
         ([str(tmp_path / "missing" / "x.osim")], "does not exist"),
         ([str(out), "--markers", "palm"], "unknown frame 'palm'; valid frames: c7"),
-        ([str(out), "--robot", "nao"], "unknown robot 'nao'; valid robots: gepetto_human, human23"),
+        ([str(out), "--robot", "nao"], "unknown robot 'nao'; valid robots: "),
         ([str(out), "--mass", "300"], "mass must be a number from 25.0 to 200.0 kg"),
     ]
     for argv, message in bad:

@@ -37,6 +37,7 @@ import pinocchio as pin
 
 from ..atomic import atomic_path
 from ..exceptions import QPReachError
+from ..joints import _subspace, has_limit, mimic_joints
 from ..robot import Robot
 
 __all__ = ["GRAVITY", "ExportError", "JointGroup", "joint_groups", "marker_frames", "to_osim"]
@@ -66,17 +67,37 @@ class JointGroup(NamedTuple):
     axes: tuple[np.ndarray, ...]
 
 
-def _joint_axis(model: pin.Model, jid: int) -> tuple[str, np.ndarray]:
+def _mimic_axis(robot: Robot, name: str) -> tuple[str, np.ndarray]:
+    """Kind and unit axis (joint frame) of a mimic joint, from its URDF element: Pinocchio's mimic joint model
+    exposes its scaling and offset but not the joint it wraps."""
+    import xml.etree.ElementTree as ET
+
+    element = next((j for j in ET.fromstring(robot.urdf).iter("joint") if j.get("name") == name), None)
+    kind = {"revolute": "rotation", "prismatic": "translation"}.get(
+        "" if element is None else element.get("type")
+    )
+    if kind is None:
+        raise ExportError(
+            f"mimic joint {name!r} is not a revolute or prismatic URDF joint; the export supports {_SUPPORTED}"
+        )
+    axis_element = element.find("axis")
+    axis = np.array(
+        [float(v) for v in (axis_element.get("xyz") if axis_element is not None else "1 0 0").split()]
+    )
+    return kind, axis / np.linalg.norm(axis)
+
+
+def _joint_axis(model: pin.Model, jid: int, robot: Robot | None = None) -> tuple[str, np.ndarray]:
     """Kind and unit axis of a one-coordinate joint, from its motion subspace ``S`` (6×1: linear, angular)."""
     joint = model.joints[jid]
+    if joint.shortname() == "JointModelMimic" and robot is not None:
+        return _mimic_axis(robot, model.names[jid])
     if joint.nq != 1 or joint.nv != 1:
         raise ExportError(
             f"joint {model.names[jid]!r} is a {joint.shortname()} with {joint.nq} coordinates; "
             f"the OpenSim export supports {_SUPPORTED}"
         )
-    data = joint.createData()
-    joint.calc(data, np.zeros(1))
-    S = np.asarray(data.S).reshape(6)
+    S = _subspace(model, jid).reshape(6)
     linear, angular = S[:3], S[3:]
     if np.linalg.norm(angular) > 1e-12 and np.linalg.norm(linear) < 1e-12:
         return "rotation", angular / np.linalg.norm(angular)
@@ -116,10 +137,11 @@ def joint_groups(robot: Robot) -> list[JointGroup]:
     carries_geometry = {obj.parentJoint for obj in robot.geometry("visual").geometryObjects}
     groups: list[JointGroup] = []
     group_of: dict[int, int] = {}
+    mimics = set(model.mimicking_joints)  # a mimic keeps a joint of its own, coupled by a constraint
     for jid in range(1, model.njoints):
-        kind, axis = _joint_axis(model, jid)
+        kind, axis = _joint_axis(model, jid, robot)
         parent = model.parents[jid]
-        if parent in group_of and kind == "rotation":
+        if parent in group_of and kind == "rotation" and not {jid, parent} & mimics:
             g = groups[group_of[parent]]
             placement = model.jointPlacements[jid]
             joinable = (
@@ -310,6 +332,10 @@ def to_osim(
     if repeated:
         raise ExportError(f"marker frames repeated: {', '.join(repeated)}")
     groups = joint_groups(robot)
+    mimic = {  # mimicking joint -> (primary joint, scaling, offset)
+        model.getJointId(m.name): (model.getJointId(m.primary), m.scaling, m.offset)
+        for m in mimic_joints(model)
+    }
 
     out = osim.Model()
     out.setName(robot.name)
@@ -354,15 +380,28 @@ def to_osim(
         for k in range(joint.numCoordinates()):
             coordinate = joint.upd_coordinates(k)
             jid = model.getJointId(coordinate.getName())
+            scaling, offset = 1.0, 0.0
+            if jid in mimic:  # q = scaling · q_primary + offset, on the primary's range
+                jid, scaling, offset = mimic[jid]
             iq = model.idx_qs[jid]
             lower, upper = float(model.lowerPositionLimit[iq]), float(model.upperPositionLimit[iq])
-            if np.isfinite(lower) and np.isfinite(upper) and lower < upper:
+            if has_limit(np.array([lower, upper])).all() and lower < upper:
+                lower, upper = sorted((scaling * lower + offset, scaling * upper + offset))
                 coordinate.setRangeMin(lower)
                 coordinate.setRangeMax(upper)
                 coordinate.setDefaultClamped(True)
             else:
                 coordinate.setDefaultClamped(False)
-            coordinate.setDefaultValue(float(robot.q_rest[iq]))
+            coordinate.setDefaultValue(float(scaling * robot.q_rest[iq] + offset))
+    for mimicking, (primary, scaling, offset) in mimic.items():
+        coupler = osim.CoordinateCouplerConstraint()
+        coupler.setName(f"{model.names[mimicking]}_mimic")
+        independent = osim.ArrayStr()
+        independent.append(model.names[primary])
+        coupler.setIndependentCoordinateNames(independent)
+        coupler.setDependentCoordinateName(model.names[mimicking])
+        coupler.setFunction(osim.LinearFunction(scaling, offset))
+        out.addConstraint(coupler)
 
     for name in markers:
         frame = model.frames[robot.frame_id(name)]

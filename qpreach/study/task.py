@@ -20,6 +20,7 @@ import pinocchio as pin
 from .. import __version__, metrics
 from ..exceptions import QPReachError
 from ..experiment import Experiment, Target, Tuning, run_experiment
+from ..joints import has_limit
 from ..robot import Robot, load_robot
 from ..tracking import ReachWarning
 from .spec import ReachSettings, StudySpec, StudyTarget, Subject
@@ -78,7 +79,7 @@ def _limit_margins(robot: Robot, q_path: np.ndarray) -> np.ndarray:
     """Distance (T, nq) of each coordinate to the nearer of its limits (``inf`` for unbounded ones)."""
     lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
     margins = np.minimum(q_path - lo, hi - q_path)
-    margins[:, ~(np.isfinite(lo) & np.isfinite(hi))] = np.inf
+    margins[:, ~(has_limit(lo) & has_limit(hi))] = np.inf
     return margins
 
 
