@@ -196,6 +196,9 @@ def test_bad_targets_and_settings(folder, old, new, message):
 def test_unknown_spec_file_and_bad_worker_counts(folder, capsys):
     assert main(["study", str(folder / "none.toml"), "--out", str(folder / "x")]) == 2
     assert "study spec not found" in capsys.readouterr().err
+    shipped = load_spec("study_shelf")  # a shipped spec by name: 6 ANSUR II subjects × a 7 × 5 shelf
+    assert len(shipped.subjects) == 6 and len(shipped.targets) == 35
+    assert [(s.sex, s.percentile) for s in shipped.subjects][::5] == [("female", 5), ("male", 95)]
     spec = write_spec(folder)
     assert main(["study", str(spec), "--out", str(folder / "x"), "--workers", "-1"]) == 2
     assert "--workers must be ≥ 0" in capsys.readouterr().err

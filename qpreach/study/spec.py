@@ -39,6 +39,7 @@ import os
 import re
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -49,7 +50,7 @@ from ..experiment import Tuning, load_tuning
 from ..robot import load_robot
 from .population import SEXES, available_populations, percentile_subject
 
-__all__ = ["ReachSettings", "StudySpec", "StudyTarget", "Subject", "load_spec"]
+__all__ = ["ReachSettings", "StudySpec", "StudyTarget", "Subject", "load_spec", "shipped_studies"]
 
 TASK_KINDS = ("position", "pose")
 REFERENCES = ("seat", "world")
@@ -279,15 +280,28 @@ def _targets(table: dict[str, Any], where: str) -> tuple[list[StudyTarget], floa
     return targets, heading
 
 
+def shipped_studies() -> list[str]:
+    """Names of the study specs shipped in ``tasks/`` (``study_shelf``)."""
+    folder = Path(str(resources.files("qpreach.task_files")))
+    return sorted(p.stem for p in folder.glob("study_*.toml"))
+
+
 def load_spec(path: str | os.PathLike[str]) -> StudySpec:
-    """Parse and check a study spec (TOML); raises :class:`~qpreach.exceptions.TaskFileError` on bad input."""
+    """Parse and check a study spec (TOML): a path, or the name of a shipped spec (:func:`shipped_studies`).
+
+    Raises :class:`~qpreach.exceptions.TaskFileError` on bad input.
+    """
     path = Path(path)
+    if not path.exists() and str(path) in shipped_studies():
+        path = Path(str(resources.files("qpreach.task_files").joinpath(f"{path}.toml")))
     where = str(path)
     try:
         with open(path, "rb") as handle:
             data = tomllib.load(handle)
     except FileNotFoundError:
-        raise TaskFileError(f"study spec not found: {path}") from None
+        raise TaskFileError(
+            f"study spec not found: {path} (shipped studies: {format_choices(shipped_studies())})"
+        ) from None
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise TaskFileError(f"cannot read study spec {path}: {exc}") from None
     _check_keys(data, _TOP_KEYS, where)
