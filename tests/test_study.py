@@ -243,6 +243,27 @@ def test_the_dask_run_equals_the_serial_run(folder, serial):
     assert_same_rows(serial.rows, dask.rows)
 
 
+def test_an_existing_scheduler(folder, serial):
+    """``scheduler=``: the address of a cluster started elsewhere (here one worker thread in this process)."""
+    import logging
+
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None,
+        silence_logs=logging.ERROR,
+    ) as cluster:  # fmt: skip
+        result = run_study(
+            write_spec(folder),
+            folder / "remote",
+            scheduler=cluster.scheduler_address,
+            progress=False,
+            figures=False,
+        )
+    assert result.timings["cluster"] == cluster.scheduler_address and result.timings["workers"] == 1
+    assert_same_rows(serial.rows, result.rows)
+
+
 def test_rows_hold_every_movement_metric_and_the_study_columns(serial):
     rows = serial.rows
     t = np.linspace(0.0, 1.0, 11)
