@@ -34,7 +34,8 @@ from numpy.typing import ArrayLike
 from scipy.integrate import trapezoid
 
 from .exceptions import InvalidParameterError
-from .reference import HALF_TURN_TOLERANCE, ROTATION_TOLERANCE
+from .poses import check_rotations
+from .reference import HALF_TURN_TOLERANCE
 from .timelaw import minimum_jerk
 
 __all__ = [
@@ -90,8 +91,7 @@ def _rotations(rotations: ArrayLike, what: str = "rotations") -> np.ndarray:
         raise InvalidParameterError(f"{what} must have shape (N, 3, 3), got {arr.shape}")
     if arr.shape[0] < 2:
         raise InvalidParameterError(f"{what} needs at least 2 samples, got {arr.shape[0]}")
-    _check_rotation_values(arr, what)
-    return arr
+    return check_rotations(arr, what, InvalidParameterError)
 
 
 def _rotation(rotation: ArrayLike, what: str) -> np.ndarray:
@@ -101,23 +101,8 @@ def _rotation(rotation: ArrayLike, what: str) -> np.ndarray:
         raise InvalidParameterError(f"{what} must be a numeric 3×3 matrix") from None
     if arr.shape != (3, 3):
         raise InvalidParameterError(f"{what} must have shape (3, 3), got {arr.shape}")
-    _check_rotation_values(arr[None], what)
+    check_rotations(arr[None], what, InvalidParameterError)
     return arr
-
-
-def _check_rotation_values(arr: np.ndarray, what: str) -> None:
-    if not np.all(np.isfinite(arr)):
-        raise InvalidParameterError(f"{what} has non-finite entries")
-    gram = np.einsum("kji,kjl->kil", arr, arr) - np.eye(3)
-    error = np.linalg.norm(gram, axis=(1, 2))
-    det = np.linalg.det(arr)
-    bad = np.flatnonzero((error > ROTATION_TOLERANCE) | (np.abs(det - 1.0) > ROTATION_TOLERANCE))
-    if bad.size:
-        k = int(bad[0])
-        raise InvalidParameterError(
-            f"{what} is not a proper rotation at {bad.size} samples "
-            f"(first {k}: ‖RᵀR − I‖ = {error[k]:.2e}, det = {det[k]:.6g})"
-        )
 
 
 def _times(times: ArrayLike, count: int) -> np.ndarray:
@@ -140,10 +125,14 @@ def _times(times: ArrayLike, count: int) -> np.ndarray:
 # --- paths in space ----------------------------------------------------------------------------------------
 
 
+def _length(arr: np.ndarray) -> float:
+    """Length of the polyline through the rows of a checked ``arr``."""
+    return float(np.linalg.norm(np.diff(arr, axis=0), axis=1).sum())
+
+
 def path_length(points: ArrayLike) -> float:
     """Length (m) of the polyline through ``points`` (N, 3)."""
-    arr = _points(points)
-    return float(np.linalg.norm(np.diff(arr, axis=0), axis=1).sum())
+    return _length(_points(points))
 
 
 def chord_length(points: ArrayLike) -> float:
@@ -168,7 +157,7 @@ def hand_path_ratio(points: ArrayLike) -> float:
     """Path length over chord length (%) of ``points`` (N, 3); 100 for a straight path."""
     arr = _points(points)
     _, length = _chord(arr)
-    return float(np.linalg.norm(np.diff(arr, axis=0), axis=1).sum() / length * 100.0)
+    return _length(arr) / length * 100.0
 
 
 def progress_along_chord(points: ArrayLike) -> np.ndarray:
@@ -314,7 +303,7 @@ def speed_peak_ratio(times: ArrayLike, points: ArrayLike) -> float:
     """
     arr = _points(points)
     t = _times(times, arr.shape[0])
-    length = float(np.linalg.norm(np.diff(arr, axis=0), axis=1).sum())
+    length = _length(arr)
     if length == 0.0:
         raise InvalidParameterError("the path does not move: speed ratio undefined")
     mean = length / (t[-1] - t[0])
@@ -388,7 +377,7 @@ def movement_metrics(
     """
     arr = _points(points)
     t = _times(times, arr.shape[0])
-    length = float(np.linalg.norm(np.diff(arr, axis=0), axis=1).sum())
+    length = _length(arr)
     duration = float(t[-1] - t[0])
     chord = float(np.linalg.norm(arr[-1] - arr[0]))
     result: dict[str, Any] = {

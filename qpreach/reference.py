@@ -27,25 +27,19 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from .exceptions import InvalidParameterError, InvalidTargetError
+from .poses import as_se3
 from .timelaw import TimeLaw, check_duration, get_time_law
 
 #: Below this distance to π (rad) a rotation is a half turn: two geodesics, ``axis_hint`` may pick one.
 HALF_TURN_TOLERANCE = 1e-6
-#: Tolerance on ``‖RᵀR − I‖`` and ``det R − 1`` of an input rotation matrix.
-ROTATION_TOLERANCE = 1e-6
 
 
 def check_pose(pose: object, what: str) -> pin.SE3:
-    """``pose`` as a ``pin.SE3`` with a finite translation and a proper rotation, or :class:`InvalidTargetError`."""
+    """``pose`` (a copy) if it is a ``pin.SE3`` with a finite translation and a proper rotation
+    (:func:`qpreach.poses.check_rotations`), else :class:`InvalidTargetError`."""
     if not isinstance(pose, pin.SE3):
         raise InvalidTargetError(f"{what} must be a pinocchio.SE3, got {type(pose).__name__}")
-    rotation, translation = np.asarray(pose.rotation), np.asarray(pose.translation)
-    if not (np.all(np.isfinite(rotation)) and np.all(np.isfinite(translation))):
-        raise InvalidTargetError(f"{what} has non-finite entries")
-    error = np.linalg.norm(rotation.T @ rotation - np.eye(3))
-    if error > ROTATION_TOLERANCE or abs(np.linalg.det(rotation) - 1.0) > ROTATION_TOLERANCE:
-        raise InvalidTargetError(f"{what} rotation is not a proper rotation matrix (‖RᵀR − I‖ = {error:.2e})")
-    return pose.copy()
+    return as_se3(pose, what)
 
 
 class PoseReference:
