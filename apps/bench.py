@@ -1,12 +1,13 @@
 """``qpreach bench``: the cost of one IK step in qpreach, mink and pink, per QP backend, on the same problems.
 
 Every library gets the same URDF (mink through MuJoCo's URDF compiler), the same hand pose task (position cost
-1, orientation cost = the tuning's length scale, gain 1), the same posture task toward the start posture
-(the tuning's gain per step, one for all joints, and cost; pink and mink get the cost √c_p), the same
+1, orientation cost = the tuning's length scale, the whole error asked in every step), the same posture task
+toward the start posture (the tuning's gain in 1/s, one for all joints, as the fraction 1 − exp(−k dt) per step for
+pink and mink; the tuning's cost, which pink and mink get as √c_p), the same
 joint position and velocity limits, the same rate (100 Hz) and the same moving target: minimum-jerk reaches
 back and forth (:mod:`qpreach.apps.bench_scenes`). Each library builds and solves its own QP with the named
 qpsolvers backend, with the backend options qpreach uses (:data:`qpreach.solvers.OPTIONS`), so that all solve
-to the same precision. What each does per step is in :mod:`qpreach.apps.bench_peers`; in short, qpreach also
+to the same precision. What each does per step is in :mod:`qpreach.peers`; in short, qpreach also
 computes the mass matrix, its Cholesky factor, an eigen-decomposition and the filter, which pink and mink do not.
 
 Steps are timed round-robin by blocks: every library takes the same 50 steps of the target sequence in turn,
@@ -32,7 +33,17 @@ import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # imported for real inside run(), so that `qpreach --help` stays fast
+    import numpy as np
+    import pinocchio as pin
+    from tqdm import tqdm
+
+    from qpreach.peers import StepSpec
+    from qpreach.robot import Robot
+
+    from .bench_scenes import Exp3
 
 #: the libraries timed, in table order
 LIBRARIES = ("qpreach", "qpreach-qp", "mink", "pink")
@@ -107,7 +118,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
     from tqdm import tqdm
 
     import qpreach as qr
@@ -115,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     from qpreach.solvers import check_solver, default_solver, installed
 
     try:
-        from . import bench_peers as peers
+        from qpreach import peers
     except ImportError as exc:  # the peers are optional dependencies of qpreach
         raise qr.QPReachError(
             f"qpreach bench needs mink, pin-pink and mujoco ({exc.name} is not installed): "
@@ -137,16 +147,16 @@ def run(args: argparse.Namespace) -> int:
     machine = scenes.machine()
     print(_machine_line(machine))
 
-    def spec_of(robot: qr.Robot, q0: np.ndarray, frame: str, rate: float = RATE) -> peers.StepSpec:
+    def spec_of(robot: qr.Robot, q0: np.ndarray, frame: str) -> peers.StepSpec:
         return peers.StepSpec(
             frame=frame,
             position_cost=1.0,
             orientation_cost=tuning.length_scale,
-            gain=1.0,
+            gain=math.inf,  # the whole error every step (pink's and mink's gain 1)
             q_ref=q0,
-            # the tuning's rate-independent per-step gain 1 − exp(−k dt); its faster wrist and forearm pulls are
-            # left out: pink's and mink's posture gain is one scalar (and a gain does not change a step's cost)
-            posture_gain=-math.expm1(-tuning.posture_gain / rate),
+            # the tuning's posture gain (1/s), one for all joints: its faster wrist and forearm pulls are left out
+            # (pink's and mink's posture gain is one scalar, and a gain does not change a step's cost)
+            posture_gain=tuning.posture_gain,
             posture_cost=tuning.posture_cost,
             threshold=tuning.filter.threshold,
             max_damping=tuning.filter.max_damping,
@@ -192,7 +202,7 @@ def run(args: argparse.Namespace) -> int:
                     )
             if exp3 is not None:
                 bar.set_description(f"exp3 {main_solver}")
-                spec = spec_of(exp3.robot, exp3.q0, exp3.frame, exp3.rate)
+                spec = spec_of(exp3.robot, exp3.q0, exp3.frame)
                 targets = exp3.timeline.targets
                 trajectory = _time_libraries(
                     exp3.robot, spec, main_solver, exp3.q0, targets, 1.0 / exp3.rate, bar, 0, paths=exp3.frame
@@ -245,16 +255,16 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_text(args.json, json.dumps(report, indent=1, allow_nan=False) + "\n", qr.MotionFileError)
         print(f"wrote {args.json}")
     if args.readme:
-        from .reproduce import rewrite_readme
+        from qpreach.readme import rewrite_section
 
         readme = Path(args.readme)
-        rewrite_readme(readme, _markdown(report, readme.parent), README_START, README_END)
+        rewrite_section(readme, README_SECTION, "bench", _markdown(report, readme.parent))
         print(f"rewrote the Performance section of {readme}")
     return 0
 
 
-README_START = "<!-- bench:start (written by `qpreach bench --readme README.md`) -->"
-README_END = "<!-- bench:end -->"
+#: the README section this command rewrites (``--readme``), see :mod:`qpreach.readme`
+README_SECTION = "bench"
 
 
 def _markdown(report: dict[str, Any], relative_to: Path) -> str:
@@ -294,13 +304,13 @@ def _markdown(report: dict[str, Any], relative_to: Path) -> str:
 
 
 def _time_libraries(
-    robot: Any,
-    spec: Any,
+    robot: Robot,
+    spec: StepSpec,
     solver: str,
-    q0: Any,
-    targets: list[Any],
+    q0: np.ndarray,
+    targets: list[pin.SE3],
     dt: float,
-    bar: Any,
+    bar: tqdm,
     warmup: int,
     paths: str | None = None,
 ) -> dict[str, Any]:
@@ -311,8 +321,8 @@ def _time_libraries(
     """
     import numpy as np
 
-    from . import bench_peers as peers
-    from . import bench_scenes as scenes
+    from qpreach import peers
+    from qpreach.poses import frame_pose
 
     if warmup == 0:  # every step is timed: warm imports and first-call caches on throw-away steppers
         _warm(robot, spec, solver, q0, targets[:20], dt)
@@ -361,7 +371,7 @@ def _time_libraries(
         result["paths"] = {
             name: np.array(
                 [
-                    scenes.frame_pose(robot, q, paths).translation if np.isfinite(q).all() else [np.nan] * 3
+                    frame_pose(robot, q, paths).translation if np.isfinite(q).all() else [np.nan] * 3
                     for q in qs
                 ]
             )
@@ -400,8 +410,10 @@ def _summarise(runs: list[dict[str, Any]], warmup: int) -> dict[str, Any]:
     return {"libraries": stats, "ratios": _ratios(stats)}
 
 
-def _warm(robot: Any, spec: Any, solver: str, q0: Any, targets: list[Any], dt: float) -> None:
-    from . import bench_peers as peers
+def _warm(
+    robot: Robot, spec: StepSpec, solver: str, q0: np.ndarray, targets: list[pin.SE3], dt: float
+) -> None:
+    from qpreach import peers
 
     for name in LIBRARIES:
         with contextlib.suppress(Exception):
@@ -494,7 +506,7 @@ def _output_folder(path: str) -> Path:
     return folder
 
 
-def _plot_trajectory(path: Path, result: dict[str, Any], exp3: Any, solver: str) -> Path:
+def _plot_trajectory(path: Path, result: dict[str, Any], exp3: Exp3, solver: str) -> Path:
     import numpy as np
 
     from qpreach import plots
@@ -555,7 +567,7 @@ def _pyplot() -> Any:
     return plt
 
 
-def _rolling_median(values: Any, width: int) -> Any:
+def _rolling_median(values: np.ndarray, width: int) -> np.ndarray:
     import numpy as np
 
     padded = np.pad(values, (width // 2, width - 1 - width // 2), mode="edge")

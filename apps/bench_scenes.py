@@ -24,6 +24,8 @@ import numpy as np
 import pinocchio as pin
 
 import qpreach as qr
+from qpreach.experiment import Tuning
+from qpreach.poses import frame_pose
 from qpreach.reference import PoseReference
 
 #: world-frame offset (m) of the shuttle's far pose from the start pose: forward, to the right, up
@@ -58,13 +60,6 @@ class Timeline(NamedTuple):
     starts: list[int]
 
 
-def frame_pose(robot: qr.Robot, q: np.ndarray, frame: str) -> pin.SE3:
-    """World pose of ``frame`` at ``q``, on a private Data (the robot's own is left to the steppers)."""
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, q)
-    return data.oMf[robot.frame_id(frame)].copy()
-
-
 def _sample(references: list[tuple[str, PoseReference, float]], dt: float) -> Timeline:
     targets: list[pin.SE3] = []
     labels, starts = [], []
@@ -96,7 +91,7 @@ class Exp3(NamedTuple):
     robot: qr.Robot
     q0: np.ndarray
     frame: str
-    tuning: Any  # qpreach.experiment.Tuning
+    tuning: Tuning
     rate: float
     timeline: Timeline
 

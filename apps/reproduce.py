@@ -16,12 +16,16 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from qpreach.atomic import atomic_write_text
 from qpreach.exceptions import InvalidParameterError, QPReachError
+
+if TYPE_CHECKING:  # imported for real inside run(), so that `qpreach --help` stays fast
+    from qpreach.experiment import ExperimentResult, Tuning
+    from qpreach.motion import Motion
 
 #: experiments of the reproduction, in the order of the paper
 EXPERIMENTS = ("test1", "test2", "exp2", "exp3")
@@ -34,8 +38,8 @@ CRITERIA = {
     "final_position_error": 1e-3,
     "final_orientation_error": 1e-2,
 }
-README_START = "<!-- results:start (written by `qpreach reproduce --readme README.md`) -->"
-README_END = "<!-- results:end -->"
+#: the README section this command rewrites (``--readme``), see :mod:`qpreach.readme`
+README_SECTION = "results"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -71,10 +75,10 @@ def run(args: argparse.Namespace) -> int:
     report, results = reproduce(tuning, args.rate, out)
     report["elapsed_s"] = round(time.perf_counter() - started, 2)  # the reproduction, figures included
     if args.sweep:
-        from .sweep import run_sweep
+        from qpreach.sweep import run_sweep
 
         started = time.perf_counter()
-        report["sweep"] = run_sweep(tuning, out)
+        report["sweep"] = run_sweep(tuning, out, CRITERIA)
         report["sweep"]["elapsed_s"] = round(time.perf_counter() - started, 2)
     print(format_table(report))
     print(format_checks(report))
@@ -83,7 +87,9 @@ def run(args: argparse.Namespace) -> int:
     markdown = results_markdown(report, out, Path.cwd() if args.readme is None else args.readme.parent)
     atomic_write_text(out / "results.md", markdown, QPReachError)
     if args.readme is not None:
-        rewrite_readme(args.readme, markdown)
+        from qpreach.readme import rewrite_section
+
+        rewrite_section(args.readme, README_SECTION, "reproduce", markdown)
     print(f"results in {out}/ (JSON: {json_path}) in {report['elapsed_s']:.1f} s", file=sys.stderr)
     if not args.no_viewer:
         from qpreach.viewer import serve
@@ -92,13 +98,16 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def reproduce(tuning: Any, rate: float | None, out: Path) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Run every experiment (and test 2 unfiltered); save motions and figures; return the report."""
+def reproduce(
+    tuning: Tuning, rate: float | None, out: Path
+) -> tuple[dict[str, Any], dict[str, ExperimentResult]]:
+    """Run every experiment (and test 2 unfiltered); save motions and figures; return the report (JSON-ready)
+    and the results by run name."""
     from qpreach.experiment import load_experiment, run_experiment
     from qpreach.filter import SigmaFilter
 
     experiments = [load_experiment(name) for name in EXPERIMENTS]
-    results: dict[str, Any] = {}
+    results: dict[str, ExperimentResult] = {}
     for exp in experiments:
         results[exp.name] = run_experiment(exp, tuning, rate=rate, progress=True)
         results[exp.name].motion.save(out / f"{exp.name}.npz")
@@ -119,7 +128,7 @@ def reproduce(tuning: Any, rate: float | None, out: Path) -> tuple[dict[str, Any
     return report, results
 
 
-def experiment_entry(result: Any) -> dict[str, Any]:
+def experiment_entry(result: ExperimentResult) -> dict[str, Any]:
     exp = result.experiment
     return {
         "name": exp.name,
@@ -133,7 +142,7 @@ def experiment_entry(result: Any) -> dict[str, Any]:
     }
 
 
-def limit_violation(motion: Any) -> float:
+def limit_violation(motion: Motion) -> float:
     """Largest excursion (rad or m) of any joint beyond its position limits over the motion."""
     model = motion.load_robot().model
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
@@ -190,7 +199,7 @@ def checks(report: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def _fmt(value: Any, digits: int = 2, scale: float = 1.0) -> str:
+def _fmt(value: float | None, digits: int = 2, scale: float = 1.0) -> str:
     return "–" if value is None else f"{value * scale:.{digits}f}"
 
 
@@ -259,7 +268,7 @@ def format_checks(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_figures(results: dict[str, Any], tuning: Any, out: Path) -> dict[str, str]:
+def write_figures(results: dict[str, ExperimentResult], tuning: Tuning, out: Path) -> dict[str, str]:
     from qpreach import plots
 
     frame = "right_hand"
@@ -312,16 +321,3 @@ def results_markdown(report: dict[str, Any], out: Path, relative_to: Path) -> st
     if "sweep" in report:
         lines += ["", report["sweep"]["summary"], "", f"![sweep]({prefix / report['sweep']['figure']})"]
     return "\n".join(lines) + "\n"
-
-
-def rewrite_readme(readme: Path, markdown: str, start: str = README_START, end: str = README_END) -> None:
-    """Replace the text between the ``start`` and ``end`` markers of ``readme`` with ``markdown``."""
-    try:
-        text = readme.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InvalidParameterError(f"cannot read {readme}: {exc.strerror}") from None
-    if start not in text or end not in text:
-        raise InvalidParameterError(f"{readme} has no markers {start!r} ... {end!r}")
-    head, rest = text.split(start, 1)
-    _, tail = rest.split(end, 1)
-    atomic_write_text(readme, f"{head}{start}\n{markdown}{end}{tail}", QPReachError)

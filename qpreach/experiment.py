@@ -25,10 +25,27 @@ from .exceptions import QPReachError, TaskFileError, UnknownNameError
 from .filter import SigmaFilter
 from .ik import IK
 from .motion import Motion, Movement
+from .poses import frame_pose
 from .reference import pose_distance, reach_duration
 from .robot import Robot, load_robot
 from .tasks import FrameTask, PostureTask
 from .tracking import Reach, track
+
+__all__ = [
+    "TASK_KINDS",
+    "Experiment",
+    "ExperimentResult",
+    "MovementResult",
+    "Target",
+    "Tuning",
+    "available_experiments",
+    "build_reaches",
+    "load_experiment",
+    "load_tuning",
+    "movement_result",
+    "run_experiment",
+    "task_file",
+]
 
 TASK_KINDS = ("position", "orientation", "pose")
 
@@ -45,16 +62,16 @@ class Tuning(NamedTuple):
     solver: str | None = None
     joint_gains: tuple[tuple[str, float], ...] = ()  # (joint-name pattern, posture gain in 1/s)
 
-    def posture_gains(self, robot: Robot, rate: float) -> np.ndarray:
-        """Per-step posture gain of each velocity coordinate, ``1 − exp(−k dt)``: the fraction of the error a
-        first-order pull at ``k`` (1/s) removes in one step, the same decay whatever the rate."""
+    def posture_gains(self, robot: Robot) -> np.ndarray:
+        """Posture gain (1/s) of each velocity coordinate of ``robot``: :attr:`posture_gain`, or the gain of the
+        last pattern of :attr:`joint_gains` that matches the joint's name (``fnmatch``, case-sensitive)."""
         per_second = np.full(robot.nv, self.posture_gain)
         model = robot.model
         for jid in range(1, model.njoints):
             for pattern, gain in self.joint_gains:  # the last matching pattern wins
                 if fnmatch.fnmatchcase(model.names[jid], pattern):
                     per_second[model.idx_vs[jid] : model.idx_vs[jid] + model.nvs[jid]] = gain
-        return -np.expm1(-per_second / rate)
+        return per_second
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -120,14 +137,15 @@ class ExperimentResult(NamedTuple):
         return [m for m in self.movements if not m.movement.approach]
 
 
-def _package_file(name: str) -> Path:
-    return Path(str(resources.files("qpreach.task_files").joinpath(name)))
+def task_file(name: str = "") -> Path:
+    """Path of a file shipped in ``tasks/`` (installed as ``qpreach.task_data``); ``""``: the folder."""
+    return Path(str(resources.files("qpreach.task_data").joinpath(name)))
 
 
 def available_experiments() -> list[str]:
     """Names of the experiments shipped in ``tasks/`` (every ``*.toml`` but the tuning and the ``study_*`` specs
     of :mod:`qpreach.study`)."""
-    folder = _package_file("")
+    folder = task_file()
     return sorted(
         p.stem for p in folder.glob("*.toml") if p.stem != "tuning" and not p.stem.startswith("study_")
     )
@@ -159,7 +177,7 @@ def _get(
 
 def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
     """The tuning in ``path`` (default: the shipped ``tasks/tuning.toml``)."""
-    path = _package_file("tuning.toml") if path is None else Path(path)
+    path = task_file("tuning.toml") if path is None else Path(path)
     data = _read_toml(path)
     where = str(path)
     flt, task, posture, step = (data.get(k, {}) for k in ("filter", "task", "posture", "step"))
@@ -192,7 +210,7 @@ def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
     """Parse a task file: a shipped experiment name (see :func:`available_experiments`) or a path."""
     key = os.fspath(name_or_path)
     if key in available_experiments():
-        path = _package_file(f"{key}.toml")
+        path = task_file(f"{key}.toml")
     else:
         path = Path(key)
         if not path.exists() and path.suffix != ".toml":
@@ -311,11 +329,9 @@ def run_experiment(
     robot = load_robot(exp.robot, **exp.robot_parameters) if robot is None else robot
     q0 = robot.posture(exp.start_posture)
     task = _frame_task(exp, tuning)
-    posture = PostureTask(robot.q_rest, gain=tuning.posture_gains(robot, rate), cost=tuning.posture_cost)
+    posture = PostureTask(robot.q_rest, gain=tuning.posture_gains(robot), cost=tuning.posture_cost)
     ik = IK(robot, [task], posture=posture, filter=tuning.filter, metric=tuning.metric, solver=tuning.solver)
-    data = robot.model.createData()
-    pin.forwardKinematics(robot.model, data, q0)
-    start = pin.updateFramePlacement(robot.model, data, robot.frame_id(exp.frame)).copy()
+    start = frame_pose(robot, q0, exp.frame)
     motion = track(
         ik,
         q0,

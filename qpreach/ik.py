@@ -3,7 +3,7 @@
 For stacked task rows ``J dq ≈ e`` (m rows, n joints), metric ``W = L Lᵀ`` and posture ``z``, one step solves
 
     minimise   ½ dqᵀ H dq + gᵀ dq
-    subject to max(q_min ⊖ q, −v_max·dt) ≤ dq ≤ min(q_max ⊖ q, v_max·dt)
+    subject to max(q_min ⊖ q, −v_max·dt) ≤ dq ≤ min(q_max ⊖ q, v_max·dt)   [and A dq ≤ b, if any rows]
 
     H = JᵀJ + L Ṽ_m A² Ṽ_mᵀ Lᵀ + c_p N,    g = −Jᵀe − c_p N z,    N = L Ṽ_⊥ Ṽ_⊥ᵀ Lᵀ
 
@@ -18,9 +18,13 @@ Everything is computed from the small m×m matrix ``G = J W⁻¹ Jᵀ = U Σ² U
     H  = c_p W + Bᵀ diag(1 + (α² − c_p)/σ²) B,   B = UᵀJ
     g  = −Bᵀ Uᵀe − c_p (W z − Bᵀ Σ⁻² B z)
 
-using ``L Ṽ_m A² Ṽ_mᵀ Lᵀ = JᵀU diag(α²/σ²) UᵀJ`` and ``N = W − Jᵀ G⁻¹ J``. Directions with σ below 1e-6·σ_max
-are treated as exact kernel directions (pseudo-inverse semantics). If the closed-form step already satisfies
+using ``L Ṽ_m A² Ṽ_mᵀ Lᵀ = JᵀU diag(α²/σ²) UᵀJ`` and ``N = W − Jᵀ G⁻¹ J``. If the closed-form step already satisfies
 every bound it is the QP's optimum and the solver is skipped.
+
+:meth:`IK.step` runs named stages, each a method: the task rows (kinematics and errors), the posture term, the
+metric, the spectrum (eigen-decomposition and filter, :mod:`qpreach.spectrum`), the closed form, the bounds
+(:class:`~qpreach.qp.Box` and optional :class:`~qpreach.qp.Inequalities`), then, only when the closed form leaves
+them, the objective (:class:`~qpreach.qp.Objective`) and the solve.
 """
 
 from __future__ import annotations
@@ -31,32 +35,33 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
-from .exceptions import InvalidParameterError, InvalidTargetError, UnknownNameError
+from .exceptions import InvalidParameterError, UnknownNameError
 from .filter import NO_FILTER, SigmaFilter
 from .limits import JointLimits
+from .qp import Box, Inequalities, Objective
 from .robot import Robot
-from .solvers import check_solver, solve_box_qp
-from .tasks import FrameTask, PostureTask
+from .solvers import check_solver, solve_qp
+from .spectrum import Spectrum, spectrum
+from .tasks import FrameTask, PostureTask, fraction_per_step
+
+__all__ = ["DEFAULT_NULLSPACE_COST", "IK", "METRICS", "Metric", "Step"]
 
 METRICS = ("inertia", "identity")
 
 #: Null-space regulariser ``c_p`` used when no posture task is given (``z = 0``: minimum W-norm steps).
 DEFAULT_NULLSPACE_COST = 1e-2
 
-#: Singular values below this fraction of σ_max are treated as exact kernel directions.
-KERNEL_RTOL = 1e-6
-
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.Convention.WORLD
 
 
 class Step(NamedTuple):
-    """Result of one :meth:`IK.step`.
+    """Result of one :meth:`IK.step` of ``dt`` seconds.
 
     Attributes:
-        dq: displacement over the step, shape ``(nv,)`` (rad or m; velocity is ``dq / dt``).
+        dq: displacement over the step, shape ``(nv,)`` (rad or m per coordinate).
+        velocity: ``dq / dt``, shape ``(nv,)`` (rad/s or m/s): what mink's and pink's ``solve_ik`` return.
         q: next configuration ``q ⊕ dq``, shape ``(nq,)``.
         sigma: singular values of the weighted Jacobian ``J L⁻ᵀ``, descending, shape ``(m,)``.
         alpha: filter damping α_i of each singular value, shape ``(m,)``.
@@ -64,10 +69,15 @@ class Step(NamedTuple):
         outside: which joints started outside their position range (the step moves them back), ``(nv,)``.
         solver: the qpsolvers backend that solved the QP, or ``"closed_form"`` when no bound was active.
         status: ``"closed_form"``, ``"optimal"``, or ``"recovering"`` when a joint started outside its range.
-        error: weighted task error ``e`` before the step, shape ``(m,)`` (task rows in stacking order).
+        weighted_error: the right-hand side ``e`` of the task rows before the step, shape ``(m,)`` (rows in
+            stacking order, in m: costs applied and scaled by each task's fraction ``1 − exp(−k dt)``).
+        task_error: the unweighted error of each task before the step, shape ``(len(tasks), 6)``: rows
+            ``[p* − p (m), log3(R* Rᵀ) (rad)]`` in the world frame, in the order of ``IK.tasks``, every component
+            (also those of rows a task does not use), without costs or gains.
     """
 
     dq: np.ndarray
+    velocity: np.ndarray
     q: np.ndarray
     sigma: np.ndarray
     alpha: np.ndarray
@@ -75,7 +85,16 @@ class Step(NamedTuple):
     outside: np.ndarray
     solver: str
     status: str
-    error: np.ndarray
+    weighted_error: np.ndarray
+    task_error: np.ndarray
+
+
+class Metric(NamedTuple):
+    """The metric stage: ``W = scale · M`` (or ``I``) and ``W⁻¹Jᵀ`` (n×m)."""
+
+    M: np.ndarray | None  # crba's mass matrix (upper triangle valid), None for the identity metric
+    scale: float  # n / tr M (1 for the identity)
+    WiJt: np.ndarray  # W⁻¹ Jᵀ
 
 
 class _BoundTask(NamedTuple):
@@ -83,10 +102,10 @@ class _BoundTask(NamedTuple):
     frame_id: int
     J_rows: np.ndarray  # view of this task's rows of the stacked J
     e_rows: np.ndarray  # view of this task's entries of the stacked e
+    error: np.ndarray  # view of this task's row of the (tasks, 6) unweighted errors
     select: slice | np.ndarray  # rows of the 6×nv frame Jacobian (a slice when contiguous: no copy)
     weight: np.ndarray  # (dim, 1) row costs
     row_weight: np.ndarray  # (dim,) the same, flat
-    orientation: bool  # whether log3 is needed
 
 
 def _selector(index: np.ndarray) -> slice | np.ndarray:
@@ -97,6 +116,8 @@ def _selector(index: np.ndarray) -> slice | np.ndarray:
 
 class IK:
     """Differential inverse kinematics with the paper's filter, the inertia metric and hard joint limits.
+
+    The IK reads its tasks at every step (targets, gains, the posture reference) and never writes them.
 
     Args:
         robot: from :func:`qpreach.load_robot`.
@@ -129,11 +150,10 @@ class IK:
             if not isinstance(task, FrameTask):
                 raise InvalidParameterError(f"IK tasks must be FrameTask objects, got {type(task).__name__}")
         if posture is not None:
-            posture.q_ref = robot.check_configuration(posture.q_ref, "posture q_ref")
-            if np.ndim(posture.gain) == 1 and np.shape(posture.gain) != (robot.nv,):
-                raise InvalidParameterError(
-                    f"posture gain has {np.size(posture.gain)} values; robot {robot.name!r} has nv={robot.nv}"
-                )
+            if not isinstance(posture, PostureTask):
+                raise InvalidParameterError(f"posture must be a PostureTask, got {type(posture).__name__}")
+            robot.check_configuration(posture.q_ref, "posture q_ref")
+            self._check_posture_gain(robot, posture.gain)
         self.robot = robot
         self.tasks = tasks
         self.posture = posture
@@ -146,8 +166,9 @@ class IK:
         self.dim = sum(task.dim for task in tasks)
         self._J = np.zeros((self.dim, robot.nv))
         self._e = np.zeros(self.dim)
+        self._task_error = np.zeros((len(tasks), 6))
         bound, start = [], 0
-        for task in tasks:
+        for k, task in enumerate(tasks):
             index, weight = task.rows
             rows = slice(start, start + task.dim)
             bound.append(
@@ -156,20 +177,21 @@ class IK:
                     robot.check_moving_frame(task.frame),
                     self._J[rows],
                     self._e[rows],
+                    self._task_error[k],
                     _selector(index),
                     weight[:, None].copy(),
                     weight.copy(),
-                    task.has_orientation,
                 )
             )
             start += task.dim
         self._bound = bound
-        self._err6 = np.zeros(6)
         self._zeros_m = np.zeros(self.dim)
         self._zeros_n = np.zeros(robot.nv)
-        self._WiJt = np.zeros((robot.nv, self.dim))
+        self._false_nv = np.zeros(robot.nv, dtype=bool)
+        self._JWi = np.zeros((self.dim, robot.nv))
         self._strict_lower = np.tril(np.ones((robot.nv, robot.nv), dtype=bool), -1)
         self._last_dq: np.ndarray | None = None
+        self._checked_q_ref: np.ndarray | None = None
 
     @property
     def filter(self) -> SigmaFilter:
@@ -185,142 +207,188 @@ class IK:
 
     def step(self, q: np.ndarray, dt: float) -> Step:
         """One control step of ``dt`` seconds from configuration ``q`` toward the tasks' targets."""
-        # The hot path of every application: each numpy call costs ~0.3-1 µs here, so the code avoids
-        # temporaries and reductions it does not need (see ``qpreach bench``).
-        robot, model, data = self.robot, self.robot.model, self.robot.data
-        q = robot.check_configuration(q)
+        # The hot path of every application: each numpy call costs ~0.3-1 µs here, so the stages avoid
+        # temporaries and reductions they do not need (see ``qpreach bench``).
+        q = self.robot.check_configuration(q)
         if not (isinstance(dt, int | float | np.floating) and math.isfinite(dt) and dt > 0.0):
             raise InvalidParameterError(f"dt must be a finite number of seconds > 0, got {dt!r}")
-        J, e = self._task_rows(q)
-
-        if self.posture is not None:
-            z = self.posture.gain * pin.difference(model, q, self.posture.q_ref)
-            c_p = self.posture.cost
-        else:
-            z = self._zeros_n
-            c_p = DEFAULT_NULLSPACE_COST
-
-        if self.metric == "inertia":
-            M = pin.crba(model, data, q, _WORLD)  # the WORLD convention is the faster of the two
-            scale = model.nv / M.diagonal().sum()  # W = scale·M, tr W = n
-            WiJt = self._WiJt
-            if robot.mimic:  # Pinocchio's sparse Cholesky does not take mimic joints
-                WiJt[:] = robot.solve_mass(M, J.T)
-            else:
-                pin.cholesky.decompose(model, data)
-                for i in range(self.dim):  # m task rows, not joints
-                    WiJt[:, i] = pin.cholesky.solve(model, data, J[i])
-            WiJt *= 1.0 / scale
-            if not math.isfinite(WiJt.sum()):  # a singular M (massless bodies): say so, not "solver failed"
-                raise robot.singular_metric_error(M)
-        else:
-            M, scale, WiJt = None, 1.0, J.T
-
-        # dsyev reads the upper triangle only: G need not be symmetrised (and is faster than dsyevd at m ≤ 18)
-        lam, U, _ = lapack.dsyev(J @ WiJt)
-        lam, U = np.maximum(lam[::-1], 0.0), U[:, ::-1]
-        sigma = np.sqrt(lam)
-        # σ are sorted: with the smallest above the threshold nothing is damped
-        filtered = sigma[-1] < self._threshold
-        alpha2 = self.filter.alpha_squared(sigma) if filtered else self._zeros_m
-        if sigma[-1] > KERNEL_RTOL * sigma[0]:
-            g_inv = 1.0 / lam
-            f_inv = 1.0 / (lam + alpha2) if filtered else g_inv
-        else:
-            kernel = sigma <= KERNEL_RTOL * sigma[0] if sigma[0] > 0.0 else np.ones(self.dim, dtype=bool)
-            with np.errstate(divide="ignore"):
-                g_inv = np.where(kernel, 0.0, 1.0 / lam)
-                f_inv = np.where(kernel & (alpha2 <= 0.0), 0.0, 1.0 / (lam + alpha2))
-        if f_inv is g_inv:  # nothing filtered: dq = z + W⁻¹JᵀG⁻¹(e − Jz)
-            dq = z + WiJt @ (U @ (g_inv * (U.T @ (e - J @ z))))
-        else:
-            dq = z + WiJt @ (U @ (f_inv * (U.T @ e) - g_inv * (U.T @ (J @ z))))
-
-        lower, upper, vdt_max = self.limits.box(q, dt)
-        # the closed form is the optimum when it lies in the box and every joint is inside its range
+        J, e = self._task_rows(q, dt)
+        z, c_p = self._posture_term(q, dt)
+        metric = self._metric(q, J)
+        spec = spectrum(J @ metric.WiJt, self._filter, self._threshold, self._zeros_m)
+        dq = self._closed_form(J, e, z, metric, spec)
+        lower, upper, _ = self.limits.box(q, dt)
+        rows = self._inequalities(q, dt)
+        # the closed form is the optimum when it meets every constraint and every joint is inside its range
         # (the box then contains 0: lower <= 0 <= upper)
         if (
             self.shortcut
             and np.minimum(dq - lower, upper - dq).min() >= 0.0
-            and np.maximum(lower, -upper).max() <= 0.0
+            and lower.max() <= 0.0
+            and upper.min() >= 0.0
+            and (rows is None or rows.contains(dq))
         ):
-            return Step(
-                dq=dq,
-                q=pin.integrate(model, q, dq),
-                sigma=sigma,
-                alpha=np.sqrt(alpha2) if filtered else self._zeros_m.copy(),
-                active=np.zeros(model.nv, dtype=bool),  # the unconstrained optimum: no bound binds
-                outside=np.zeros(model.nv, dtype=bool),
-                solver="closed_form",
-                status="closed_form",
-                error=e.copy(),
-            )
+            return self._result(q, dq, dt, spec, None, None, "closed_form", "closed_form")
+        outside = self.limits.clip_outside(lower, upper, dt)  # in place
+        box = Box(lower, upper)
+        objective = self._objective(J, e, z, c_p, metric, spec)
+        # the solution is at most the unconstrained step and at most the widest bound
+        scale = min(np.abs(dq).max(), self.limits.velocity_max * dt)
+        dq = self._solve(objective, box, rows, scale)
+        status = "recovering" if outside.any() else "optimal"
+        return self._result(q, dq, dt, spec, box, outside, self.solver, status)
 
-        outside = self.limits.clip_outside(lower, upper, dt)
-        W = self._metric_matrix(M, scale)
+    # -- stages ---------------------------------------------------------------------------------------------
+
+    def _task_rows(self, q: np.ndarray, dt: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked weighted Jacobian ``J`` (m×nv) and error ``e`` (m) at ``q`` (one kinematics pass).
+
+        Each task's rows get the fraction ``1 − exp(−k dt)`` of its error (all of it when ``dt`` is ``None``);
+        the unweighted 6-vector errors land in ``self._task_error``.
+        """
+        model, data = self.robot.model, self.robot.data
+        pin.computeJointJacobians(model, data, q)
+        for task, frame_id, J_rows, e_rows, error, select, weight, row_weight in self._bound:
+            placement = pin.updateFramePlacement(model, data, frame_id)
+            task.error(placement, out=error)
+            # (6,) when nv = 1: reshape keeps it 6×nv
+            J6 = pin.getFrameJacobian(model, data, frame_id, _LWA).reshape(6, -1)
+            np.multiply(weight, J6[select], out=J_rows)
+            rate = task.gain
+            fraction = 1.0 if dt is None or rate == math.inf else fraction_per_step(rate, dt)
+            np.multiply(fraction * row_weight, error[select], out=e_rows)
+        return self._J, self._e
+
+    def _posture_term(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
+        """``z = (1 − exp(−k_p dt)) ∘ (q_ref ⊖ q)`` (nv,) and the posture cost ``c_p``."""
+        posture = self.posture
+        if posture is None:
+            return self._zeros_n, DEFAULT_NULLSPACE_COST
+        q_ref = posture.q_ref
+        if q_ref is not self._checked_q_ref:  # a new reference (the task's array is read-only): check it once
+            self.robot.check_configuration(q_ref, "posture q_ref")
+            self._checked_q_ref = q_ref
+        gain = posture.gain
+        if type(gain) is not float:
+            self._check_posture_gain(self.robot, gain)
+        return fraction_per_step(gain, dt) * pin.difference(self.robot.model, q, q_ref), posture.cost
+
+    def _metric(self, q: np.ndarray, J: np.ndarray) -> Metric:
+        """``W = M(q)·n/tr M(q)`` through its Cholesky factor (Pinocchio), or ``W = I``; and ``W⁻¹Jᵀ``."""
+        if self.metric != "inertia":
+            return Metric(None, 1.0, J.T)
+        model, data = self.robot.model, self.robot.data
+        M = pin.crba(model, data, q, _WORLD)  # the WORLD convention is the faster of the two
+        scale = model.nv / M.diagonal().sum()  # W = scale·M, tr W = n
+        JWi = self._JWi  # (W⁻¹Jᵀ)ᵀ, row by row: each solve writes contiguous memory
+        if self.robot.mimic:  # Pinocchio's sparse Cholesky does not take mimic joints
+            JWi[:] = self.robot.solve_mass(M, J.T).T
+        else:
+            pin.cholesky.decompose(model, data)
+            for i in range(self.dim):  # m task rows, not joints
+                JWi[i] = pin.cholesky.solve(model, data, J[i])
+        JWi *= 1.0 / scale
+        if not math.isfinite(JWi.sum()):  # a singular M (massless bodies): say so, not "solver failed"
+            raise self.robot.singular_metric_error(M)
+        return Metric(M, scale, JWi.T)
+
+    def _closed_form(
+        self, J: np.ndarray, e: np.ndarray, z: np.ndarray, metric: Metric, spec: Spectrum
+    ) -> np.ndarray:
+        """The paper's step ``dq = W⁻¹Jᵀ(G + F)⁻¹e + P_W z = z + W⁻¹JᵀU[(Σ² + A²)⁻¹Uᵀe − Σ⁻²UᵀJz]``."""
+        U, WiJt = spec.U, metric.WiJt
+        if spec.f_inv is spec.g_inv:  # nothing filtered: dq = z + W⁻¹JᵀG⁻¹(e − Jz)
+            return z + WiJt @ (U @ (spec.g_inv * (U.T @ (e - J @ z))))
+        return z + WiJt @ (U @ (spec.f_inv * (U.T @ e) - spec.g_inv * (U.T @ (J @ z))))
+
+    def _inequalities(self, q: np.ndarray, dt: float) -> Inequalities | None:
+        """General inequality rows ``A dq ≤ b`` beside the box (none yet: the hook for distance constraints)."""
+        return None
+
+    def _objective(
+        self, J: np.ndarray, e: np.ndarray, z: np.ndarray, c_p: float, metric: Metric, spec: Spectrum
+    ) -> Objective:
+        """``H = c_p W + Bᵀ diag(1 + (α² − c_p)/σ²) B``, ``g = −Bᵀ(Uᵀe − c_p Σ⁻² B z) − c_p W z``, ``B = UᵀJ``."""
+        W = self._metric_matrix(metric)
+        U, g_inv = spec.U, spec.g_inv
         B = U.T @ J
-        H = B.T @ ((1.0 + (alpha2 - c_p) * g_inv)[:, None] * B)
+        H = B.T @ ((1.0 + (spec.alpha2 - c_p) * g_inv)[:, None] * B)
         H += c_p * W
         H += H.T  # symmetric to the last bit, as some backends assume
         H *= 0.5
         g = -B.T @ (U.T @ e - c_p * (g_inv * (B @ z))) - c_p * (W @ z)
-        # the solution is at most the unconstrained step and at most the widest bound
-        dq = solve_box_qp(
-            H,
-            g,
-            lower,
-            upper,
+        return Objective(H, g)
+
+    def _solve(self, objective: Objective, box: Box, rows: Inequalities | None, scale: float) -> np.ndarray:
+        """The QP's solution through the backend, warm-started from the last QP solution."""
+        dq = solve_qp(
+            objective,
+            box,
             self.solver,
-            self._last_dq,
-            self.solver_options,
-            scale=min(np.abs(dq).max(), vdt_max),
+            rows=rows,
+            initvals=self._last_dq,
+            options=self.solver_options,
+            scale=scale,
         )
-        tol = 1e-9 * (upper - lower) + 1e-15
-        active = (dq - lower <= tol) | (upper - dq <= tol)
         self._last_dq = dq
+        return dq
+
+    def _result(
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        dt: float,
+        spec: Spectrum,
+        box: Box | None,
+        outside: np.ndarray | None,
+        solver: str,
+        status: str,
+    ) -> Step:
+        """The :class:`Step` record; ``box`` ``None`` for the closed form (no bound binds there)."""
+        if box is None:
+            active = self._false_nv.copy()
+        else:
+            tol = 1e-9 * (box.upper - box.lower) + 1e-15
+            active = (dq - box.lower <= tol) | (box.upper - dq <= tol)
         return Step(
             dq=dq,
-            q=pin.integrate(model, q, dq),
-            sigma=sigma,
-            alpha=np.sqrt(alpha2),
+            velocity=dq * (1.0 / dt),
+            q=pin.integrate(self.robot.model, q, dq),
+            sigma=spec.sigma,
+            alpha=np.sqrt(spec.alpha2) if spec.filtered else self._zeros_m.copy(),
             active=active,
-            outside=outside,
-            solver=self.solver,
-            status="recovering" if outside.any() else "optimal",
-            error=e.copy(),
+            outside=self._false_nv.copy() if outside is None else outside,
+            solver=solver,
+            status=status,
+            weighted_error=self._e.copy(),
+            task_error=self._task_error.copy(),
         )
 
-    def linearize(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Copies of the stacked weighted task Jacobian ``J`` (m×nv) and error ``e`` (m) at ``q``."""
-        J, e = self._task_rows(self.robot.check_configuration(q))
-        return J.copy(), e.copy()
+    # -- helpers --------------------------------------------------------------------------------------------
 
-    def _task_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stacked weighted Jacobian ``J`` (m×nv) and error ``e`` (m) at ``q`` (one kinematics pass)."""
-        model, data = self.robot.model, self.robot.data
-        pin.computeJointJacobians(model, data, q)
-        err, err_p, err_r = self._err6, self._err6[:3], self._err6[3:]
-        for task, frame_id, J_rows, e_rows, select, weight, row_weight, orientation in self._bound:
-            target = task.target
-            if target is None:
-                raise InvalidTargetError(f"task on {task.frame!r} has no target: call set_target() first")
-            placement = pin.updateFramePlacement(model, data, frame_id)
-            # (6,) when nv = 1: reshape keeps it 6×nv
-            J6 = pin.getFrameJacobian(model, data, frame_id, _LWA).reshape(6, -1)
-            np.multiply(weight, J6[select], out=J_rows)
-            np.subtract(target.translation, placement.translation, out=err_p)
-            if orientation:
-                err_r[:] = pin.log3(target.rotation.dot(placement.rotation.T))
-            np.multiply(task.gain * row_weight, err[select], out=e_rows)
-        return self._J, self._e
+    @staticmethod
+    def _check_posture_gain(robot: Robot, gain: float | np.ndarray) -> None:
+        if np.ndim(gain) == 1 and np.shape(gain) != (robot.nv,):
+            raise InvalidParameterError(
+                f"posture gain has {np.size(gain)} values; robot {robot.name!r} has nv={robot.nv}"
+            )
 
-    def _metric_matrix(self, M: np.ndarray | None, scale: float) -> np.ndarray:
-        """The metric W (n×n): the normalised mass matrix ``M`` from ``crba`` (upper triangle), or I."""
-        if M is None:
+    def _metric_matrix(self, metric: Metric) -> np.ndarray:
+        """The metric W (n×n): the normalised mass matrix from ``crba`` (upper triangle), or I."""
+        if metric.M is None:
             return np.eye(self.robot.nv)
-        W = np.where(self._strict_lower, M.T, M)
-        W *= scale
+        W = np.where(self._strict_lower, metric.M.T, metric.M)
+        W *= metric.scale
         return W
+
+    def linearize(self, q: np.ndarray, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the stacked weighted task Jacobian ``J`` (m×nv) and error ``e`` (m) at ``q``.
+
+        ``e`` holds each task's whole weighted error, or with ``dt`` the fraction ``1 − exp(−k dt)`` of it that
+        a step of ``dt`` asks for.
+        """
+        J, e = self._task_rows(self.robot.check_configuration(q), dt)
+        return J.copy(), e.copy()
 
     def describe(self) -> dict[str, Any]:
         """Plain-data description of the tasks, filter, metric and solver, for result files."""

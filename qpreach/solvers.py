@@ -1,6 +1,6 @@
 """QP backends, through qpsolvers: choice of solver, solver options, and failures that say why.
 
-The step's QP is dense and small (n ≤ ~60 variables, box constraints only). Active-set dense solvers (daqp,
+The step's QP is dense and small (n ≤ ~60 variables, box constraints, optional general inequality rows). Active-set dense solvers (daqp,
 quadprog, proxqp) are the natural fit; the default is the fastest installed one as measured by ``qpreach bench``.
 """
 
@@ -14,6 +14,9 @@ import qpsolvers
 import scipy.sparse as sp
 
 from .exceptions import SolverFailure, UnknownSolverError
+from .qp import Box, Inequalities, Objective
+
+__all__ = ["OPTIONS", "PREFERRED", "WARM_START", "check_solver", "default_solver", "installed", "solve_qp"]
 
 #: Preference order of the default solver (``qpreach bench`` measures it: daqp is the fastest here).
 PREFERRED = ("daqp", "proxqp", "quadprog", "piqp", "osqp")
@@ -34,6 +37,9 @@ OPTIONS: dict[str, dict[str, Any]] = {
 _DENSE = frozenset(qpsolvers.dense_solvers)
 #: Active-set backends that solve the KKT system exactly: their accuracy does not depend on the scale of x.
 _EXACT = frozenset({"daqp", "quadprog"})
+#: Backends solved without rescaling x: the exact ones, and ECOS, whose interior point runs into numerical
+#: problems (exit flag -2, "search direction unreliable") on the rescaled small steps and converges unscaled.
+_UNSCALED = _EXACT | {"ecos"}
 #: Backends that emit no warnings on the step's problems (no need to catch them, which costs ~2 µs).
 _QUIET = frozenset({"daqp", "quadprog", "proxqp", "piqp"})
 
@@ -65,26 +71,33 @@ def check_solver(name: str | None) -> str:
     return name
 
 
-def solve_box_qp(
-    H: np.ndarray,
-    g: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
+def solve_qp(
+    objective: Objective,
+    box: Box,
     solver: str,
+    rows: Inequalities | None = None,
     initvals: np.ndarray | None = None,
     options: dict[str, Any] | None = None,
     scale: float = 1.0,
 ) -> np.ndarray:
-    """Minimise ``½ xᵀHx + gᵀx`` subject to ``lower ≤ x ≤ upper`` with backend ``solver``.
+    """Minimise ``½ xᵀHx + gᵀx`` subject to ``lower ≤ x ≤ upper`` (and ``A x ≤ b``) with backend ``solver``.
 
     ``scale`` is the expected magnitude of ``x``: iterative backends solve for ``y = x / scale``
-    (``½ yᵀHy + (g/scale)ᵀy``, same optimum), so that their absolute tolerances act as relative ones on small
-    steps. Returns the solution clipped into the box (solvers meet bounds only to their tolerance; the bounds
-    are hard). Raises :class:`SolverFailure` naming the solver and its status when no solution comes back.
+    (``½ yᵀHy + (g/scale)ᵀy``, ``A y ≤ b/scale``, same optimum), so that their absolute tolerances act as relative
+    ones on small steps. Returns the solution clipped into the box (solvers meet bounds only to their tolerance;
+    the bounds are hard). Raises :class:`SolverFailure` naming the solver and its status when no solution comes
+    back.
     """
-    if solver in _EXACT or not (np.isfinite(scale) and scale > 0.0):
+    H, g = objective
+    lower, upper = box
+    if solver in _UNSCALED or not (np.isfinite(scale) and scale > 0.0):
         scale = 1.0
     inv = 1.0 / scale
+    A = b = None
+    if rows is not None:
+        A, b = rows.A, rows.b * inv if scale != 1.0 else rows.b
+        if solver not in _DENSE:
+            A = sp.csc_matrix(A)
     if scale != 1.0:
         g, lower_s, upper_s = g * inv, lower * inv, upper * inv
     else:
@@ -93,7 +106,7 @@ def solve_box_qp(
     kwargs = {**OPTIONS.get(solver, {}), **options} if options else OPTIONS.get(solver, {})
     if initvals is not None and solver in WARM_START:
         kwargs = {**kwargs, "initvals": initvals * inv}
-    problem = qpsolvers.Problem(P, g, lb=lower_s, ub=upper_s)
+    problem = qpsolvers.Problem(P, g, G=A, h=b, lb=lower_s, ub=upper_s)
     try:
         if solver in _QUIET:
             solution = qpsolvers.solve_problem(problem, solver=solver, **kwargs)
@@ -117,7 +130,8 @@ def _status(solution: qpsolvers.Solution) -> str:
     for attr in ("status", "status_val", "exitflag"):
         if info is not None and hasattr(info, attr):
             return f"status {getattr(info, attr)!s}"
-    for key in ("status", "exitflag", "model_status"):
+    for key in ("status", "exitflag", "exitFlag", "model_status"):
         if key in extras:
-            return f"status {extras[key]!s}"
+            text = extras.get("infostring")  # ECOS says what its exit flag means
+            return f"status {extras[key]!s}" + (f" ({text})" if text else "")
     return "no solution found (infeasible, non-convex or iteration limit)"

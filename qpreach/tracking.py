@@ -3,13 +3,15 @@
 Each :class:`Reach` moves some task frames from where they *are* (the actual pose at the start of the reach,
 so a sequence E ⇒ B ⇒ D … chains on what the simulation really did) to their goals along the R³ × SO(3)
 geodesic covered by a time law (minimum jerk by default, paper eq. 2). At rate ``1/dt``, the step leaving
-sample ``k`` aims at the reference at ``t_{k+1}``; after the duration ``T`` the target holds at the goal for a
-settle time. A reach that does not end within tolerance of its goal says so (final errors in the motion, a
+sample ``k`` asks for the reference increment to ``t_{k+1}`` plus ``K·dt`` of the current error (closed-loop
+IK with the feedback gain ``K`` in 1/s); after the duration ``T`` the target holds at the goal for a settle
+time. A reach that does not end within tolerance of its goal says so (final errors in the motion, a
 :class:`ReachWarning`); tracking always stops after ``T + settle``.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Iterable, Mapping
 from typing import NamedTuple
@@ -21,11 +23,16 @@ from tqdm import tqdm
 from .exceptions import InvalidParameterError, UnknownNameError
 from .ik import IK
 from .motion import Motion, Movement
+from .poses import as_se3, frame_pose
 from .reference import PoseReference
-from .tasks import as_se3
+from .tasks import FrameTask
+
+__all__ = ["DEFAULT_FEEDBACK_GAIN", "SETTLED", "Reach", "ReachWarning", "reach", "track"]
 
 #: Settling ends once every driven frame is within this fraction of the tolerances.
 SETTLED = 0.1
+#: Default feedback gain K of :func:`track` (1/s): the shipped tuning's (``tasks/tuning.toml``).
+DEFAULT_FEEDBACK_GAIN = 10.0
 
 
 class ReachWarning(UserWarning):
@@ -67,37 +74,76 @@ def track(
     position_tolerance: float = 1e-3,
     orientation_tolerance: float = 1e-2,
     progress: bool = False,
-    feedback_gain: float | None = None,
+    feedback_gain: float = DEFAULT_FEEDBACK_GAIN,
 ) -> Motion:
     """Track a sequence of reaches from ``q0``; returns the motion with one :class:`Movement` per reach.
+
+    The IK's task targets are driven while tracking runs and restored when it returns (or raises): the caller's
+    tasks end as they started. A task without a target holds the pose it has at ``q0`` while it is not driven.
 
     Args:
         ik: the step (its tasks are the frames a reach may drive; tasks not driven hold their target).
         q0: start configuration ``(nq,)``.
         reaches: one or several :class:`Reach`.
-        rate: control rate (Hz); ``dt = 1/rate``.
-        settle: longest time (s) the target holds at the goal after each reach; settling stops as soon as
+        rate: control rate (Hz), finite and > 0; ``dt = 1/rate``.
+        settle: longest time (s, ≥ 0) the target holds at the goal after each reach; settling stops as soon as
             every driven frame is within a tenth of the tolerances.
         position_tolerance: final position error (m) above which a reach is reported as not reached.
         orientation_tolerance: final orientation error (rad) above which a reach is reported as not reached.
         progress: show a progress bar.
-        feedback_gain: ``None``: the step aims at the reference at ``t_{k+1}`` (DESIGN.md). A gain ``K`` (1/s):
-            closed-loop inverse kinematics, the step asks for the reference increment plus ``K·dt`` of the
-            current error, ``δX = [X_d(t_{k+1}) ⊖ X_d(t_k)] + K dt [X_d(t_k) ⊖ X(q_k)]``, the discretisation of
-            ``Ẋ = Ẋ_d + K e``: the filter acts on the whole request (eq. 5) and what it holds back is caught up
-            at a rate that does not depend on the control rate. ``K = 1/dt`` is the ``None`` case (exactly for
-            positions, to first order in the step for orientations).
+        feedback_gain: ``K`` (1/s), finite and > 0: closed-loop inverse kinematics, the step asks for the
+            reference increment plus ``K·dt`` of the current error,
+            ``δX = [X_d(t_{k+1}) ⊖ X_d(t_k)] + K dt [X_d(t_k) ⊖ X(q_k)]``, the discretisation of
+            ``Ẋ = Ẋ_d + K e``: the filter acts on the whole request (eq. 5) and what it holds back is caught up at
+            a rate that does not depend on the control rate. ``K = rate`` aims each step at the reference at
+            ``t_{k+1}`` (exactly for positions, to first order in the step for orientations). Default
+            :data:`DEFAULT_FEEDBACK_GAIN`, the shipped tuning's.
     """
     reaches = [reaches] if isinstance(reaches, Reach) else list(reaches)
     if not reaches:
         raise InvalidParameterError("track needs at least one reach")
-    for name, value in (("rate", rate), ("settle", settle + 1.0), ("feedback_gain", feedback_gain or 1.0)):
-        if not (np.isfinite(value) and value > 0):
-            raise InvalidParameterError(f"{name} must be finite and > 0, got {value!r}")
+    _check_number(rate, "rate (Hz)", positive=True)
+    _check_number(settle, "settle (s)", positive=False)
+    _check_number(feedback_gain, "feedback_gain (1/s)", positive=True)
+    for name, value in (
+        ("position_tolerance", position_tolerance),
+        ("orientation_tolerance", orientation_tolerance),
+    ):
+        _check_number(value, name, positive=True)
+    tasks = {task.frame: task for task in ik.tasks}
+    saved = [(task, task.target) for task in ik.tasks]
+    try:
+        return _track(ik, q0, reaches, tasks, rate, settle, (position_tolerance, orientation_tolerance), progress,
+                      feedback_gain)  # fmt: skip
+    finally:
+        for task, target in saved:
+            task.target = target
+
+
+def _check_number(value: object, name: str, positive: bool) -> None:
+    """``value`` must be a finite number, > 0 (``positive``) or ≥ 0."""
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value) and (value > 0 if positive else value >= 0)
+    if not ok:
+        raise InvalidParameterError(
+            f"{name} must be a finite number {'> 0' if positive else '>= 0'}, got {value!r}"
+        )
+
+
+def _track(
+    ik: IK,
+    q0: np.ndarray,
+    reaches: list[Reach],
+    tasks: dict[str, FrameTask],
+    rate: float,
+    settle: float,
+    tolerances: tuple[float, float],
+    progress: bool,
+    feedback_gain: float,
+) -> Motion:
     robot = ik.robot
     q = robot.check_configuration(q0)
     dt = 1.0 / rate
-    tasks = {task.frame: task for task in ik.tasks}
     plans = [_plan(r, ik, tasks) for r in reaches]
     counts = [(round(r.duration * rate), round(settle * rate)) for r in reaches]
     total = sum(a + b for a, b in counts) + 1
@@ -111,8 +157,7 @@ def track(
     data = robot.model.createData()
 
     def pose(frame: str, qk: np.ndarray) -> pin.SE3:
-        pin.forwardKinematics(robot.model, data, qk)
-        return pin.updateFramePlacement(robot.model, data, robot.frame_id(frame)).copy()
+        return frame_pose(robot, qk, frame, data)
 
     for frame, task in tasks.items():
         if task.target is None:
@@ -121,7 +166,6 @@ def track(
     for frame, task in tasks.items():
         targets[frame][0] = task.target.homogeneous
 
-    tolerances = (position_tolerance, orientation_tolerance)
     bar = tqdm(total=total - 1, unit="step", leave=False, disable=not progress)
     movements, k = [], 0
     for plan, (n_move, n_settle) in zip(plans, counts, strict=True):
@@ -136,10 +180,7 @@ def track(
             if i >= n_move and _within(refs, tasks, q, pose, tolerances, SETTLED):
                 break
             for frame, ref in refs.items():
-                if feedback_gain is None:
-                    tasks[frame].target = ref.pose((i + 1) * dt)
-                else:
-                    tasks[frame].target = _clik_target(ref, i * dt, dt, pose(frame, q), feedback_gain * dt)
+                tasks[frame].target = _clik_target(ref, i * dt, dt, pose(frame, q), feedback_gain * dt)
             step = ik.step(q, dt)
             q = step.q
             sigma[k], alpha[k], active[k] = step.sigma, step.alpha, step.active
@@ -165,7 +206,13 @@ def track(
         solver=np.array(solver, dtype=str),
         status=np.array(status, dtype=str),
         movements=movements,
-        meta={"kind": "simulated", "ik": ik.describe(), "rate": rate, "settle": settle},
+        meta={
+            "kind": "simulated",
+            "ik": ik.describe(),
+            "rate": rate,
+            "settle": settle,
+            "feedback_gain_per_s": feedback_gain,
+        },
     )
     motion.use_robot(robot)
     return motion
@@ -179,7 +226,7 @@ def _clik_target(ref: PoseReference, t: float, dt: float, actual: pin.SE3, k_dt:
     return pin.SE3(pin.exp3(turn) @ actual.rotation, actual.translation + move)
 
 
-def _plan(r: Reach, ik: IK, tasks: Mapping[str, object]) -> Reach:
+def _plan(r: Reach, ik: IK, tasks: Mapping[str, FrameTask]) -> Reach:
     if not isinstance(r, Reach):
         raise InvalidParameterError(f"reaches must be Reach objects, got {type(r).__name__}")
     goals = {}
@@ -193,7 +240,7 @@ def _plan(r: Reach, ik: IK, tasks: Mapping[str, object]) -> Reach:
     return Reach(str(r.label), goals, r.duration, r.time_law, bool(r.approach))
 
 
-def _keep_unused(task, start: pin.SE3, goal: pin.SE3) -> pin.SE3:
+def _keep_unused(task: FrameTask, start: pin.SE3, goal: pin.SE3) -> pin.SE3:
     """Reference start pose: the actual pose, with the components a task ignores taken from the goal.
 
     A position-only task has no orientation to follow: starting its reference at the goal rotation keeps the

@@ -4,3 +4,5 @@
 - ``example_robots.toml``: which example-robot-data URDFs ``qpreach.load_robot`` knows by name, with their
   rest postures and end-effector frames.
 """
+
+__all__: list[str] = []  # data and the human23 generator module; nothing re-exported

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -28,11 +30,21 @@ def interior_configuration(robot: qr.Robot, rng: np.random.Generator, margin: fl
     return lo + span * (margin + (1 - 2 * margin) * rng.random(robot.nq))
 
 
+def fraction(rate: float | np.ndarray, dt: float) -> float | np.ndarray:
+    """Fraction of an error a gain ``rate`` (1/s) removes in ``dt`` s: the exact first-order decay ``1 − e^{−k dt}``."""
+    return 1.0 - np.exp(-np.asarray(rate, dtype=float) * dt)
+
+
+def rate_for(share: float | np.ndarray, dt: float) -> float | np.ndarray:
+    """The gain (1/s) that removes ``share`` (< 1) of an error in ``dt`` s."""
+    return -np.log1p(-np.asarray(share, dtype=float)) / dt if np.ndim(share) else -math.log1p(-share) / dt
+
+
 def reference_rows(
-    robot: qr.Robot, q: np.ndarray, tasks: list[qr.FrameTask]
+    robot: qr.Robot, q: np.ndarray, tasks: list[qr.FrameTask], dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked weighted J and e straight from Pinocchio's computeFrameJacobian and the task definitions
-    (independent of ``qpreach.ik``)."""
+    """Stacked weighted J and e of a step of ``dt`` s straight from Pinocchio's computeFrameJacobian and the task
+    definitions (independent of ``qpreach.ik``)."""
     model, data = robot.model, robot.model.createData()
     rows_J, rows_e = [], []
     for task in tasks:
@@ -48,7 +60,7 @@ def reference_rows(
         w = np.concatenate([task.position_cost, task.orientation_cost])
         keep = w > 0
         rows_J.append((w[:, None] * J6)[keep])
-        rows_e.append(task.gain * (w * err)[keep])
+        rows_e.append(fraction(task.gain, dt) * (w * err)[keep])
     return np.vstack(rows_J), np.concatenate(rows_e)
 
 

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 
-from qpreach.apps.bench import README_END, README_START
 from qpreach.cli import main
+from qpreach.readme import markers
+
+README_START, README_END = markers("bench", "bench")
 
 
 def test_bench_writes_json_and_readme(tmp_path, capsys):

@@ -1,18 +1,19 @@
 """qpreach's step equals pink's and mink's on the same problem: the three solve the same QP family.
 
-The problems are set up by ``qpreach.apps.bench_peers`` (the benchmark's own set-ups), on the same URDF; mink
+The problems are set up by ``qpreach.peers`` (the benchmark's own set-ups), on the same URDF; mink
 runs on the MuJoCo model compiled from it. With the filter off (``SigmaFilter(0, 0)``) and ``metric="identity"``:
 
 - qpreach minimises ``½‖J dq − e‖² + ½ c_p ‖dq − z‖²_N`` over the box
   ``B = [max(q_min − q, −v dt), min(q_max − q, v dt)]``, with rows ``β J_p``, ``δ J_r`` (``LOCAL_WORLD_ALIGNED``),
-  ``e = (β (p* − p), δ log3(R* Rᵀ))``, ``z = k_p (q_ref ⊖ q)`` and N the projector on the null space of J;
-- pink and mink minimise ``½‖C (Jlog6(T_tb) J_b dq − log6(T_bt))‖² + ½ w² ‖dq − k_p (q_ref ⊖ q)‖² + ½ μ ‖dq‖²``
+  ``e = (β (p* − p), δ log3(R* Rᵀ))``, ``z = f (q_ref ⊖ q)`` and N the projector on the null space of J;
+- pink and mink minimise ``½‖C (Jlog6(T_tb) J_b dq − log6(T_bt))‖² + ½ w² ‖dq − f (q_ref ⊖ q)‖² + ½ μ ‖dq‖²``
   over B (``J_b`` the body-frame Jacobian, ``T_tb`` the frame in the target's frame, ``C = diag(β I₃, δ I₃)``);
   their ConfigurationLimit (gain 1, not the defaults 0.5 and 0.95) and VelocityLimit (the robot's limits) make
   the same box.
 
-Matched: costs β, δ; task gain 1 and LM damping 0 everywhere; Tikhonov damping μ = 0; ``w² = c_p``; the same
-``k_p`` and ``q_ref``. Three differences remain; the cases are those where they vanish or are bounded:
+Matched: costs β, δ; the whole task error asked in one step (qpreach's gain ∞, pink's and mink's gain 1) and
+LM damping 0 everywhere; Tikhonov damping μ = 0; ``w² = c_p``; the same ``q_ref`` and posture fraction
+``f = 1 − exp(−k_p dt)`` (qpreach's gain k_p in 1/s, pink's and mink's gain f). Three differences remain; the cases are those where they vanish or are bounded:
 
 1. *Task error.* pink and mink take the Newton step of the SE(3) logarithm, ``J_b dq = log6(T_bt)``; qpreach
    ``J_b dq = (R_bᵀ(p* − p), log3(R_bᵀ R*))``. They coincide when the target differs from the frame by a pure
@@ -30,9 +31,18 @@ Matched: costs β, δ; task gain 1 and LM damping 0 everywhere; Tikhonov damping
    ``c_p = 1e-10`` and H's condition number ~1/c_p costing daqp ~1e-8, the tolerance is 1e-6 rad on steps of
    1e-3 – 1e-1 rad. Measured over 30 seeds: free steps ≤ 1.1e-7, bounded steps with the task met ≤ 1.5e-7, mink on
    the unmet task ≤ 9e-11 (the same QP); pink on the unmet task differs by up to 3e-3 rad (its SE(3) weighting).
+
+Outside these cases the libraries differ, by amounts that can be predicted: with a target both turned and moved
+(difference 1) on the 6-DOF ur5, J is square and every step is the solution of its own linear system, so
+``dq_qpreach − dq_peer`` is the difference between the solution of qpreach's rows and the (posture-regularised)
+solution of the log6 rows, both computed here with numpy (:func:`test_combined_target_gap_is_the_log6_error_and_the_posture_bias`).
+With 1 cm and 0.05 rad the gap is 3e-4 – 1.3e-3 rad (the log6 coupling of rotation and translation,
+``½ θ × ρ``, at c_p = 1e-10), and the posture's bias ``O(c_p / σ_min²)`` changes it at c_p = 1e-4.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pinocchio as pin
@@ -40,7 +50,7 @@ import pytest
 from conftest import frame_pose, interior_configuration
 
 import qpreach as qr
-from qpreach.apps import bench_peers as peers
+from qpreach import peers
 
 ROBOTS = ("panda", "gepetto_human")
 SEEDS = (0, 1, 2)
@@ -60,7 +70,7 @@ def spec(robot: qr.Robot, q_ref: np.ndarray, posture_gain: float) -> peers.StepS
         frame=robot.end_effector,
         position_cost=1.0,
         orientation_cost=0.5,
-        gain=1.0,
+        gain=math.inf,  # the whole error every step (gain 1 in pink and mink)
         q_ref=q_ref,
         posture_gain=posture_gain,
         posture_cost=POSTURE_COST,
@@ -154,7 +164,7 @@ def test_free_step_equals_pink_and_mink(robots, name: str, motion: str, posture:
     q = interior_configuration(robot, rng, margin=0.3)
     lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
     q_ref = np.clip(q + 0.05 * rng.normal(size=robot.nq), lo, hi)
-    problem = spec(robot, q_ref, 0.5 if posture == "pull" else 0.0)
+    problem = spec(robot, q_ref, 1.0 if posture == "pull" else 0.0)  # 1/s: 63 % of the pull in the 1 s step
     target = moved(
         frame_pose(robot, q, robot.end_effector), motion, 0.01 if motion == "translation" else 0.05, rng
     )
@@ -199,7 +209,7 @@ def test_bounded_step_equals_pink_and_mink_when_the_task_is_met(
         q_ref = np.where(pulled, np.clip(q + 0.2 * side, lo, hi), q)
     else:  # pulled 0.2 rad past the limit
         q_ref = np.where(pulled, np.where(side > 0, hi + 0.2, lo - 0.2), q)
-    problem = spec(robot, q_ref, 1.0)
+    problem = spec(robot, q_ref, math.inf)  # the whole pull in one step
     target = moved(
         frame_pose(robot, q, robot.end_effector), motion, 0.002 if motion == "translation" else 0.01, rng
     )
@@ -244,3 +254,45 @@ def test_bounded_step_equals_mink_when_the_task_is_not_met(robots, name: str, bo
         assert (step.active & (np.minimum(hi - q, q - lo) < vdt)).any()
     assert task_residual(robot, problem, q, target, dq["qpreach"]) > 1e-3  # the bounds keep the task unmet
     assert np.abs(dq["mink"] - dq["qpreach"]).max() <= TOL
+
+
+@pytest.mark.parametrize("posture_cost", [1e-10, 1e-4])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_combined_target_gap_is_the_log6_error_and_the_posture_bias(
+    robots, seed: int, posture_cost: float
+) -> None:
+    """A target turned by 0.05 rad and moved by 1 cm on ur5 (6 joints, 6 rows): qpreach solves its rows
+    ``C J_w dq = C (p* − p, log3(R* Rᵀ))`` exactly; pink and mink solve
+    ``min ‖C (Jlog6(T_tb) J_b dq − log6(T_bt))‖² + c_p ‖dq‖²`` (z = 0). Both references are computed here with
+    numpy; the libraries' difference is theirs."""
+    robot = robots["ur5"]
+    rng = np.random.default_rng(seed)
+    q = interior_configuration(robot, rng, margin=0.3)
+    pose = frame_pose(robot, q, robot.end_effector)
+    turn, move = rng.normal(size=3), rng.normal(size=3)
+    target = pin.SE3(
+        pin.exp3(0.05 * turn / np.linalg.norm(turn)) @ pose.rotation,
+        pose.translation + 0.01 * move / np.linalg.norm(move),
+    )
+    problem = spec(robot, q, 0.0)._replace(posture_cost=posture_cost)
+    step, dq = steps(robot, problem, q, target, dt=1.0)  # bounds far away
+    assert step.solver == "closed_form"
+    model, data, fid = robot.model, robot.model.createData(), robot.frame_id(robot.end_effector)
+    C = np.diag([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])  # β, δ of spec()
+    J_world = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+    error = np.r_[target.translation - pose.translation, pin.log3(target.rotation @ pose.rotation.T)]
+    ours = np.linalg.solve(C @ J_world, C @ error)
+    body = pose.inverse() * target
+    A = C @ pin.Jlog6(body.inverse()) @ pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
+    b = C @ pin.log6(body).vector
+    theirs = np.linalg.solve(A.T @ A + posture_cost * np.eye(robot.nv), A.T @ b)
+    sigma_min = np.linalg.svd(C @ J_world, compute_uv=False).min()
+    assert sigma_min > 0.05  # away from singularities: both systems are well posed
+    np.testing.assert_allclose(dq["qpreach"], ours, atol=1e-12)
+    for library in ("pink", "mink"):
+        np.testing.assert_allclose(dq[library], theirs, atol=1e-10, err_msg=library)
+        gap = dq["qpreach"] - dq[library]
+        np.testing.assert_allclose(gap, ours - theirs, atol=1e-10, err_msg=library)
+        assert (
+            np.abs(gap).max() > 1e-4
+        )  # the gap is real: the claim of equality is limited to the cases above

@@ -113,10 +113,24 @@ def test_solver_failure_names_the_solver_and_its_status(panda):
 def test_bad_costs_and_gains():
     with pytest.raises(qr.InvalidParameterError, match="no rows"):
         qr.FrameTask("x", position_cost=0.0)
-    with pytest.raises(qr.InvalidParameterError, match="gain"):
-        qr.FrameTask("x", gain=1.5)
+    for gain in (0.0, -1.0, np.nan, "fast", [1.0, 2.0]):
+        with pytest.raises(qr.InvalidParameterError, match="task gain must be"):
+            qr.FrameTask("x", gain=gain)
+    for gain in (-0.1, np.nan, [0.5, np.nan]):
+        with pytest.raises(qr.InvalidParameterError, match="posture gain must be"):
+            qr.PostureTask(np.zeros(3), gain=gain)
     with pytest.raises(qr.InvalidParameterError, match="posture cost"):
         qr.PostureTask(np.zeros(3), cost=0.0)
+    with pytest.raises(qr.InvalidParameterError, match="position_cost must be finite"):
+        qr.FrameTask("x", position_cost=[1.0, 2.0])  # neither one value nor three
+
+
+def test_length_scale_and_orientation_cost_are_not_both_given():
+    with pytest.raises(qr.InvalidParameterError, match=r"length_scale .* or orientation_cost, not both"):
+        qr.FrameTask("x", orientation_cost=0.5, length_scale=0.15)
+    task = qr.FrameTask("x", position_cost=2.0, length_scale=0.15)  # δ = ℓ β
+    np.testing.assert_allclose(task.orientation_cost, 0.3)
+    assert qr.FrameTask("x", orientation_cost=0.5).orientation_cost.tolist() == [0.5] * 3
 
 
 def test_bad_metric_and_posture_shape(panda):

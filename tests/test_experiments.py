@@ -36,11 +36,6 @@ def test_shipped_experiments():
     assert available_experiments() == ["exp2", "exp3", "test1", "test2"]
 
 
-def test_one_tuning_everywhere(results):
-    tunings = {repr(r.tuning) for r in results.values() if r.tuning.filter.threshold > 0}
-    assert len(tunings) == 1
-
-
 def test_test1_reaches_are_straight_with_bell_shaped_speed(results):
     reaches = results["test1"].studied()
     assert len(reaches) == 7

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import scipy.linalg as sla
-from conftest import frame_pose, interior_configuration, reference_metric, reference_rows
+from conftest import fraction, frame_pose, interior_configuration, rate_for, reference_metric, reference_rows
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -15,9 +15,13 @@ import qpreach as qr
 ROBOTS = ("panda", "gepetto_human")
 
 
-def reference_step(robot, q, tasks, posture, eps, lam, metric):
-    """dq = W⁻¹Jᵀ(JW⁻¹Jᵀ + F)⁻¹e + P_W z with F from the SVD of J L⁻ᵀ (paper eqs. 5-7)."""
-    J, e = reference_rows(robot, q, tasks)
+#: step length of the closed-form tests (s): velocity bounds far away
+DT = 100.0
+
+
+def reference_step(robot, q, tasks, posture, eps, lam, metric, dt=DT):
+    """dq = W⁻¹Jᵀ(JW⁻¹Jᵀ + F)⁻¹e + P_W z with F from the SVD of J L⁻ᵀ (paper eqs. 5-7), for a step of ``dt``."""
+    J, e = reference_rows(robot, q, tasks, dt)
     W = reference_metric(robot, q, metric)
     L = np.linalg.cholesky(W)
     Jt = sla.solve_triangular(L, J.T, lower=True).T  # J L⁻ᵀ
@@ -29,7 +33,7 @@ def reference_step(robot, q, tasks, posture, eps, lam, metric):
     z = (
         np.zeros(robot.nv)
         if posture is None
-        else posture.gain * pin.difference(robot.model, q, posture.q_ref)
+        else fraction(posture.gain, dt) * pin.difference(robot.model, q, posture.q_ref)
     )
     P = np.eye(robot.nv) - Wi @ J.T @ np.linalg.pinv(G) @ J
     return Wi @ J.T @ np.linalg.solve(G + F, e) + P @ z, s, np.sqrt(alpha2), U, J, e
@@ -61,24 +65,26 @@ def relative(a: np.ndarray, b: np.ndarray) -> float:
 @given(
     seed=st.integers(0, 2**31),
     c_p=st.floats(1e-4, 10.0),
-    k_p=st.floats(0.0, 1.0),
+    pull=st.floats(0.0, 0.99),
     eps=st.floats(0.05, 3.0),
     lam=st.floats(0.01, 0.5),
 )
-def test_step_equals_closed_form(robots, name, metric, seed, c_p, k_p, eps, lam):
+def test_step_equals_closed_form(robots, name, metric, seed, c_p, pull, eps, lam):
     robot = robots[name]
     rng = np.random.default_rng(seed)
     q, task = make_problem(robot, rng)
     q_ref = nearby(robot, q, rng)
-    posture = qr.PostureTask(q_ref, gain=k_p, cost=c_p)
+    posture = qr.PostureTask(q_ref, gain=rate_for(pull, DT), cost=c_p)  # `pull` of the posture error per step
     flt = qr.SigmaFilter(threshold=eps, max_damping=lam)
     expected, s, alpha, *_ = reference_step(robot, q, [task], posture, eps, lam, metric)
     W = reference_metric(robot, q, metric)
-    # A QP backend reaches a relative error ~κ(H)·1e-16 at best (active-set solvers factor H; proxqp stops
-    # at residuals 1e-14), with κ(H) ≈ σ_max² / (c_p λ_min(W)): the 1e-8 bound holds unless κ(H) is huge
+    # The closed form works on the m×m G and holds 1e-8 at every conditioning met here. A QP backend reaches a
+    # relative error ~κ(H)·1e-16 at best (active-set solvers factor H; proxqp stops at residuals 1e-14), with
+    # κ(H) ≈ σ_max² / (c_p λ_min(W)) up to 6e10 on gepetto_human with c_p = 1e-4. Measured over 300 draws
+    # (README, "The step"): closed form ≤ 2.5e-10; daqp, quadprog ≤ 8e-9; proxqp ≤ 2e-8 for κ < 1e8, 3e-5 at 6e10.
     kappa = s[0] ** 2 / (min(c_p, s[-1] ** 2 + alpha[-1] ** 2) * np.linalg.eigvalsh(W)[0])
-    qp_tol = {"proxqp": max(1e-8, 1e-14 * kappa)}
-    dt = 100.0  # velocity bounds far away
+    qp_tol = {"closed_form": 1e-8, "proxqp": max(1e-8, 1e-14 * kappa)}
+    dt = DT
     # the property holds when no bound is active: check the reference step against the position limits
     # (the light panda fingers, or a light joint of the 36-DOF human, sometimes reach theirs)
     lo, hi = robot.model.lowerPositionLimit - q, robot.model.upperPositionLimit - q
@@ -101,7 +107,7 @@ def test_step_equals_closed_form(robots, name, metric, seed, c_p, k_p, eps, lam)
         step = ik.step(q, dt)
         assert not step.active.any()
         assert step.solver == ("closed_form" if shortcut else solver)
-        assert relative(step.dq, expected) < qp_tol.get(solver, max(1e-8, 1e-15 * kappa)), solver
+        assert relative(step.dq, expected) < qp_tol.get(step.solver, max(1e-8, 1e-15 * kappa)), step.solver
         np.testing.assert_allclose(step.sigma, s, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(step.alpha, alpha, rtol=1e-7, atol=1e-9)
 
@@ -112,16 +118,16 @@ def test_zero_threshold_is_weighted_pseudo_inverse(robots, name):
     rng = np.random.default_rng(7)
     for _ in range(10):
         q, task = make_problem(robot, rng)
-        posture = qr.PostureTask(nearby(robot, q, rng), gain=0.3, cost=0.05)
-        J, e = reference_rows(robot, q, [task])
+        posture = qr.PostureTask(nearby(robot, q, rng), gain=rate_for(0.3, DT), cost=0.05)
+        J, e = reference_rows(robot, q, [task], DT)
         W = reference_metric(robot, q, "inertia")
         Wi = np.linalg.inv(W)
         pinv_w = Wi @ J.T @ np.linalg.inv(J @ Wi @ J.T)
-        z = posture.gain * pin.difference(robot.model, q, posture.q_ref)
+        z = 0.3 * pin.difference(robot.model, q, posture.q_ref)
         expected = pinv_w @ e + (np.eye(robot.nv) - pinv_w @ J) @ z
         for shortcut in (True, False):
             ik = qr.IK(robot, [task], posture=posture, filter=qr.SigmaFilter(0.0, 0.2), shortcut=shortcut)
-            assert relative(ik.step(q, 100.0).dq, expected) < 1e-8
+            assert relative(ik.step(q, DT).dq, expected) < 1e-8
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -130,9 +136,9 @@ def test_identity_metric_is_minimum_norm(robots, name):
     rng = np.random.default_rng(11)
     for _ in range(10):
         q, task = make_problem(robot, rng)
-        J, e = reference_rows(robot, q, [task])
+        J, e = reference_rows(robot, q, [task], DT)
         ik = qr.IK(robot, [task], metric="identity")
-        dq = ik.step(q, 100.0).dq
+        dq = ik.step(q, DT).dq
         assert relative(dq, np.linalg.pinv(J) @ e) < 1e-8
         # minimum norm: orthogonal to the kernel of J
         kernel = sla.null_space(J)
@@ -153,11 +159,11 @@ def test_stacked_tasks_match_closed_form(robots):
         pose = frame_pose(robot, q, frame)
         task.set_target(pin.SE3(pose.rotation, pose.translation + 0.003 * rng.normal(size=3)))
         tasks.append(task)
-    posture = qr.PostureTask(nearby(robot, q, rng), gain=0.2, cost=0.01)
+    posture = qr.PostureTask(nearby(robot, q, rng), gain=rate_for(0.2, DT), cost=0.01)
     expected, *_ = reference_step(robot, q, tasks, posture, 0.5, 0.1, "inertia")
     ik = qr.IK(robot, tasks, posture=posture, filter=qr.SigmaFilter(0.5, 0.1))
     assert ik.dim == 3 + 3 + 3 + 3
-    step = ik.step(q, 100.0)
+    step = ik.step(q, DT)
     assert not step.active.any()
     assert relative(step.dq, expected) < 1e-8
 
@@ -196,8 +202,8 @@ def test_filter_damps_each_direction_as_predicted(robots):
         rng = np.random.default_rng(0)
         task.set_target(pin.SE3(pose.rotation, pose.translation + 1e-4 * rng.normal(size=3)))
         _, s, alpha, U, J, e = reference_step(robot, q, [task], None, eps, lam, "inertia")
-        filtered = qr.IK(robot, task, filter=qr.SigmaFilter(eps, lam)).step(q, 100.0)
-        unfiltered = qr.IK(robot, task).step(q, 100.0)
+        filtered = qr.IK(robot, task, filter=qr.SigmaFilter(eps, lam)).step(q, DT)
+        unfiltered = qr.IK(robot, task).step(q, DT)
         assert not filtered.active.any() and not unfiltered.active.any()
         norms["filtered"].append(np.linalg.norm(filtered.dq))
         norms["unfiltered"].append(np.linalg.norm(unfiltered.dq))
@@ -293,28 +299,57 @@ def test_per_joint_posture_gain_matches_closed_form(robots):
     robot = robots["gepetto_human"]
     rng = np.random.default_rng(21)
     q, task = make_problem(robot, rng)
-    gains = rng.uniform(0.0, 0.5, robot.nv)
+    gains = rate_for(rng.uniform(0.0, 0.5, robot.nv), DT)
     posture = qr.PostureTask(nearby(robot, q, rng), gain=gains, cost=0.02)
     expected, *_ = reference_step(robot, q, [task], posture, 0.5, 0.2, "inertia")
-    step = qr.IK(robot, task, posture=posture, filter=qr.SigmaFilter(0.5, 0.2)).step(q, 100.0)
+    step = qr.IK(robot, task, posture=posture, filter=qr.SigmaFilter(0.5, 0.2)).step(q, DT)
     assert not step.active.any()
     assert relative(step.dq, expected) < 1e-8
     with pytest.raises(qr.InvalidParameterError, match="nv=36"):
         qr.IK(robot, task, posture=qr.PostureTask(q, gain=np.full(5, 0.1)))
-    with pytest.raises(qr.InvalidParameterError, match=r"\[0, 1\]"):
-        qr.PostureTask(q, gain=np.array([0.1, 1.5]))
+    with pytest.raises(qr.InvalidParameterError, match="posture gain must be"):
+        qr.PostureTask(q, gain=np.array([0.1, -1.5]))
 
 
-def test_tuning_posture_gains_decay_at_their_rate():
-    """Per-step gain 1 − exp(−k dt): n steps at rate r leave exp(−k n / r) of the error, at any rate."""
-    from qpreach.experiment import load_tuning
+@pytest.mark.parametrize("rate", [50.0, 200.0])
+def test_posture_gain_is_a_rate(rate):
+    """Joints the task does not move decay toward q_ref as exp(−k t), whatever the control rate.
 
-    tuning = load_tuning()
+    human23 with a right-hand task and W = I: the left arm's Jacobian columns are zero, so the W-null-space
+    projector is the identity on them and each step moves them by ``(1 − e^{−k dt})(q_ref − q)`` exactly. After
+    one second of steps the error left is ``e^{−k}``: with a per-joint gain, each joint at its own rate.
+    """
     robot = qr.load_robot("human23")
-    for rate in (50.0, 200.0):
-        gains = tuning.posture_gains(robot, rate)
-        wrist = robot.model.idx_vs[robot.model.getJointId("right_wrist_flexion")]
-        trunk = robot.model.idx_vs[robot.model.getJointId("lumbar_flexion")]
-        left = (1 - gains[[wrist, trunk]]) ** rate  # error left after one second of steps
-        k_wrist = dict(tuning.joint_gains)["*_wrist_*"]
-        np.testing.assert_allclose(left, np.exp(-np.array([k_wrist, tuning.posture_gain])), rtol=1e-9)
+    left = [robot.model.idx_vs[robot.model.getJointId(n)] for n in robot.joint_names if n.startswith("left_")]
+    assert len(left) == 7
+    q0 = robot.q_rest.copy()
+    q_ref = robot.q_rest.copy()
+    q_ref[left] += 0.05  # 3° from rest, inside the ranges: no position bound, and slow: no velocity bound
+    gains = np.full(robot.nv, 1.0)
+    gains[left] = np.linspace(0.5, 3.0, len(left))
+    task = qr.FrameTask("right_hand")
+    task.set_target(frame_pose(robot, q0, "right_hand"))
+    ik = qr.IK(robot, task, posture=qr.PostureTask(q_ref, gain=gains), metric="identity")
+    q = q0
+    for _ in range(round(rate)):
+        step = ik.step(q, 1.0 / rate)
+        assert not step.active.any()
+        q = step.q
+    np.testing.assert_allclose((q_ref - q)[left] / 0.05, np.exp(-gains[left]), rtol=1e-9)
+
+
+def test_task_gain_is_a_rate(robots):
+    """A task gain k asks for 1 − exp(−k dt) of the error: the step is that fraction of the full-gain step."""
+    robot = robots["panda"]
+    rng = np.random.default_rng(4)
+    q, task = make_problem(robot, rng)
+    full = qr.IK(robot, task, metric="identity").step(q, 0.01)
+    for k in (0.5, 10.0, 300.0):
+        task.gain = k
+        step = qr.IK(robot, task, metric="identity").step(q, 0.01)
+        assert not step.active.any()
+        np.testing.assert_allclose(step.dq, fraction(k, 0.01) * full.dq, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(step.weighted_error, fraction(k, 0.01) * full.weighted_error, rtol=1e-12)
+    with pytest.raises(qr.InvalidParameterError, match="task gain must be"):
+        task.gain = 0.0
+    assert task.gain == 300.0  # a rejected value leaves the gain as it was

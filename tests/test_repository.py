@@ -37,3 +37,51 @@ def test_no_tracked_file_names_a_path_outside_the_repository():
             if any(prefix in line for prefix in FOREIGN):
                 offenders.append(f"{path.relative_to(ROOT)}:{number}: {line.strip()[:100]}")
     assert not offenders, "\n".join(offenders)
+
+
+def _imports(path: Path) -> set[str]:
+    """Modules a Python file imports (absolute names; relative ones resolved against its package)."""
+    import ast
+
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*parts, base] if base else parts)
+            names.add(base)
+            names.update(f"{base}.{alias.name}" for alias in node.names)
+    return names
+
+
+def _as_installed(names: set[str]) -> set[str]:
+    """Source folders to installed names: ``apps`` is installed as ``qpreach.apps``."""
+    return {f"qpreach.{n}" if n == "apps" or n.startswith("apps.") else n for n in names}
+
+
+def test_every_package_has_an_all():
+    packages = [
+        p for folder in ("qpreach", "apps", "robots", "tasks") for p in (ROOT / folder).rglob("__init__.py")
+    ]
+    assert len(packages) >= 8
+    missing = [str(p.relative_to(ROOT)) for p in packages if "__all__" not in p.read_text(encoding="utf-8")]
+    assert not missing, f"packages without __all__: {missing}"
+
+
+def test_apps_import_the_library_not_each_other():
+    """Sub-command modules (qpreach.cli.COMMANDS) import no other sub-command, and tests import no app:
+    what both need lives in the library."""
+    from qpreach.cli import COMMANDS
+
+    apps = {f"qpreach.apps.{module}" for module, _ in COMMANDS.values()}
+    for name in apps:
+        path = ROOT / "apps" / f"{name.rsplit('.', 1)[1]}.py"
+        others = {m for m in _as_installed(_imports(path)) if m in apps and m != name}
+        assert not others, f"{path.name} imports {sorted(others)}"
+    for path in (ROOT / "tests").rglob("*.py"):
+        used = {m for m in _imports(path) if m == "qpreach.apps" or m.startswith("qpreach.apps.")}
+        assert not used, f"{path.relative_to(ROOT)} imports {sorted(used)}"

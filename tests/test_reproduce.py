@@ -1,13 +1,24 @@
-"""``qpreach reproduce`` end to end (full rate, no viewer): table, JSON of DESIGN.md, figures, README."""
+"""``qpreach reproduce`` end to end (full rate, no viewer): table, JSON of DESIGN.md, figures, README, motions."""
 
 from __future__ import annotations
 
+import contextlib
+import fnmatch
+import io
 import json
+import tomllib
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-from qpreach.apps.reproduce import README_END, README_START
+import qpreach as qr
 from qpreach.cli import main
+from qpreach.readme import markers
+
+README_START, README_END = markers("results", "reproduce")
+#: the shipped tuning file, read here with tomllib, not through qpreach.experiment
+TUNING_FILE = Path(__file__).resolve().parents[1] / "tasks" / "tuning.toml"
 
 
 @pytest.fixture(scope="module")
@@ -16,12 +27,14 @@ def run(tmp_path_factory):
     readme = out / "README.md"
     readme.write_text(f"# title\n\n## Results\n{README_START}\nold text\n{README_END}\n\n## After\n")
     # the full-rate run of the main job (about 2 s); tests/test_experiments.py covers the coarse rate
-    code = main(["reproduce", "--no-viewer", "--out", str(out), "--readme", str(readme)])
-    return code, out, readme
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main(["reproduce", "--no-viewer", "--out", str(out), "--readme", str(readme)])
+    return code, out, readme, printed.getvalue()
 
 
 def test_exit_status_and_files(run):
-    code, out, _ = run
+    code, out, _, _ = run
     assert code == 0
     for name in ("test1", "test2", "exp2", "exp3", "test2_unfiltered"):
         assert (out / f"{name}.npz").is_file()
@@ -31,7 +44,7 @@ def test_exit_status_and_files(run):
 
 
 def test_json_has_the_documented_schema(run):
-    _, out, _ = run
+    _, out, _, _ = run
     report = json.loads((out / "results.json").read_text())
     assert set(report["filter"]) >= {"threshold", "max_damping"}
     assert [e["name"] for e in report["experiments"]] == ["test1", "test2", "exp2", "exp3"]
@@ -49,7 +62,7 @@ def test_json_has_the_documented_schema(run):
 
 
 def test_readme_section_is_rewritten_in_place(run):
-    _, _, readme = run
+    _, _, readme, _ = run
     text = readme.read_text()
     assert text.startswith("# title\n\n## Results\n") and text.endswith(f"{README_END}\n\n## After\n")
     assert (
@@ -57,13 +70,52 @@ def test_readme_section_is_rewritten_in_place(run):
     )
 
 
-def test_table_is_printed(run, capsys):
-    # the module fixture already ran; run the printing path again on its JSON
-    from qpreach.apps.reproduce import format_table
+def test_table_is_printed(run):
+    *_, printed = run
+    assert "LI 18.13 [13.65, 22.47]" in printed and "E90→E0" in printed
+    assert "[ok] test 2: LI inside the captured band" in printed and "FAIL" not in printed
 
-    _, out, _ = run
-    table = format_table(json.loads((out / "results.json").read_text()))
-    assert "LI 18.13 [13.65, 22.47]" in table and "E90→E0" in table
+
+def test_every_motion_records_the_one_shipped_tuning(run):
+    """Each motion file written by the reproduction was computed with tasks/tuning.toml's tuning: its recorded
+    tuning and the IK it describes (filter, posture gain of every joint, cost, metric, solver, feedback gain) equal
+    the file's, read here independently; only the unfiltered run of test 2 differs, by its filter alone."""
+    _, out, _, _ = run
+    toml = tomllib.loads(TUNING_FILE.read_text())
+    flt, task, posture, step = toml["filter"], toml["task"], toml["posture"], toml["step"]
+    joint_gains = posture.get("joint_gain_per_s", {})
+    names = ("test1", "test2", "exp2", "exp3", "test2_unfiltered")
+    for name in names:
+        motion = qr.Motion.load(out / f"{name}.npz")
+        unfiltered = name == "test2_unfiltered"
+        expected_filter = {"threshold": 0.0, "max_damping": 0.0} if unfiltered else flt
+        recorded = motion.meta["tuning"]
+        for key in ("threshold", "max_damping"):
+            assert recorded[key] == expected_filter[key], (name, key)
+            assert motion.meta["ik"]["filter"][key] == expected_filter[key], (name, key)
+        assert recorded["length_scale"] == task["length_scale_m_per_rad"]
+        assert recorded["feedback_gain"] == task["feedback_gain_per_s"]
+        assert motion.meta["feedback_gain_per_s"] == task["feedback_gain_per_s"], name
+        assert (
+            recorded["posture_gain"] == posture["gain_per_s"] and recorded["posture_cost"] == posture["cost"]
+        )
+        assert recorded["joint_posture_gains"] == joint_gains
+        ik = motion.meta["ik"]
+        assert ik["metric"] == step["metric"] and ik["solver"] == step["solver"], name
+        assert ik["posture"]["cost"] == posture["cost"]
+        # the posture gain each joint got: the last matching pattern of the file, else the default
+        robot = motion.load_robot()
+        expected = []
+        for joint in robot.joint_names:
+            gain = posture["gain_per_s"]
+            for pattern, value in joint_gains.items():
+                if fnmatch.fnmatchcase(joint, pattern):
+                    gain = value
+            expected.append(gain)  # the human's joints are 1-DOF: one velocity coordinate each
+        np.testing.assert_array_equal(ik["posture"]["gain_per_s"], expected)
+        assert (
+            sum(g != posture["gain_per_s"] for g in expected) == 6
+        )  # two wrist joints, one forearm, per arm
 
 
 def test_bad_input_is_one_line_and_status_2(tmp_path, capsys):
@@ -80,8 +132,8 @@ def test_sweep_grid_maps_the_tuning():
     """The sweep at the tuning's λ_max: no threshold → straight test 2; the tuning's threshold → curved."""
     import numpy as np
 
-    from qpreach.apps.sweep import sweep_grid
     from qpreach.experiment import load_tuning
+    from qpreach.sweep import sweep_grid
 
     tuning = load_tuning()
     grid = sweep_grid(tuning, np.array([0.0, tuning.filter.threshold]), np.array([tuning.filter.max_damping]))

@@ -29,9 +29,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import qpsolvers
-from conftest import frame_pose, interior_configuration, reference_metric, reference_rows
+from conftest import fraction, frame_pose, interior_configuration, rate_for, reference_metric, reference_rows
 
 import qpreach as qr
+from qpreach.qp import Inequalities
 
 ROBOTS = ("panda", "gepetto_human")
 METRICS = ("inertia", "identity")
@@ -70,7 +71,9 @@ class Problem:
             )
             if q_ref is None:
                 q_ref = np.clip(self.q + 0.3 * size * pull, lo, hi)
-            self.posture = qr.PostureTask(q_ref, gain=0.5, cost=1e-2)
+            self.posture = qr.PostureTask(
+                q_ref, gain=rate_for(0.5, self.dt), cost=1e-2
+            )  # half the pull per step
             # a threshold between the singular values, so that the filter damps half of the directions
             self.filter = qr.SigmaFilter(0.0, 0.0)
             self.filter = qr.SigmaFilter(float(self.reference_qp()[-1][2]), 0.5)
@@ -101,14 +104,14 @@ class Problem:
         """H, g, lower, upper and σ from DESIGN.md's formulas (full SVD of J L⁻ᵀ)."""
         robot, q, task = self.robot, self.q, self.task
         model = robot.model
-        J, e = reference_rows(robot, q, [task])
+        J, e = reference_rows(robot, q, [task], self.dt)
         W = reference_metric(robot, q, self.metric)
         L = np.linalg.cholesky(W)
         _, sigma, Vt = np.linalg.svd(np.linalg.solve(L, J.T).T)  # J L⁻ᵀ = U Σ Ṽᵀ, full Ṽ
         m = J.shape[0]
         Vm, Vn = Vt[:m].T, Vt[m:].T
         N = L @ Vn @ Vn.T @ L.T
-        z = self.posture.gain * pin.difference(model, q, self.posture.q_ref)
+        z = fraction(self.posture.gain, self.dt) * pin.difference(model, q, self.posture.q_ref)
         c_p = self.posture.cost
         H = J.T @ J + L @ Vm @ np.diag(self.filter.alpha_squared(sigma)) @ Vm.T @ L.T + c_p * N
         g = -J.T @ e - c_p * N @ z
@@ -215,3 +218,37 @@ def test_closed_form_equals_qp_without_active_bound(free: Problem, solver: str) 
     through_qp = free.step(solver, shortcut=False)
     assert through_qp.solver == solver
     assert_same_solution(free, through_qp.dq, shortcut.dq, solver)
+
+
+class RowsIK(qr.IK):
+    """The step with one general inequality row ``a·dq ≤ b`` beside the box (the hook of distance constraints)."""
+
+    def __init__(self, *args, row: tuple[np.ndarray, float], **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.row = row
+
+    def _inequalities(self, q: np.ndarray, dt: float) -> Inequalities:
+        a, b = self.row
+        return Inequalities(a[None, :], np.array([b]))
+
+
+@pytest.mark.parametrize("solver", sorted(EXACT & set(qpsolvers.available_solvers)))
+def test_inequality_rows_join_the_box(free: Problem, solver: str) -> None:
+    """A row that cuts the closed-form step off sends the step to the backend, whose answer meets the row and is
+    the reference QP's with that row added (quadprog through qpsolvers, built here)."""
+    p = free
+    a = p.solution / np.linalg.norm(p.solution)
+    b = 0.5 * float(a @ p.solution)  # halfway along the unconstrained step
+    ik = RowsIK(
+        p.robot, [p.task], posture=p.posture, filter=p.filter, metric=p.metric, solver=solver, row=(a, b)
+    )
+    step = ik.step(p.q, p.dt)
+    assert step.solver == solver
+    expected = qpsolvers.solve_qp(
+        p.H, p.g, G=a[None, :], h=np.array([b]), lb=p.lower, ub=p.upper, solver="quadprog"
+    )
+    assert a @ step.dq <= b + 1e-9 * abs(b)
+    assert np.abs(step.dq - expected).max() <= DQ_TOL
+    # a row the closed form meets changes nothing: the solver is skipped
+    ik.row = (a, 2.0 * float(a @ p.solution))
+    assert ik.step(p.q, p.dt).solver == "closed_form"

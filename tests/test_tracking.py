@@ -18,7 +18,7 @@ def human() -> qr.Robot:
 
 
 def hand_ik(robot: qr.Robot, **kwargs) -> qr.IK:
-    return qr.IK(robot, qr.FrameTask("right_hand"), posture=qr.PostureTask(robot.q_rest, gain=0.02), **kwargs)
+    return qr.IK(robot, qr.FrameTask("right_hand"), posture=qr.PostureTask(robot.q_rest, gain=2.0), **kwargs)
 
 
 def test_reachable_target_is_tracked_straight(human):
@@ -50,13 +50,23 @@ def test_unreachable_goal_is_reported_and_tracking_stops(human):
 
 
 def test_feedback_gain_of_one_over_dt_is_the_plain_scheme(human):
-    """δX = ΔX_d + K dt e with K = 1/dt is exactly 'aim at the reference at t_{k+1}' (for positions)."""
+    """δX = ΔX_d + K dt e with K = 1/dt is exactly 'aim each step at the reference at t_{k+1}' (for positions):
+    the same motion as a loop written here that sets the target to the minimum-jerk reference and steps."""
     start = frame_pose(human, human.q_rest, "right_hand")
     goal = pin.SE3(start.rotation, start.translation + np.array([0.1, -0.1, 0.05]))
-    ik = qr.IK(human, qr.FrameTask("right_hand"), filter=qr.SigmaFilter(0.45, 2.0))
-    plain = track(ik, human.q_rest, reach("r", goal, 0.8), rate=50.0)
-    clik = track(ik, human.q_rest, reach("r", goal, 0.8), rate=50.0, feedback_gain=50.0)
-    np.testing.assert_allclose(clik.q, plain.q, atol=1e-12)
+    task = qr.FrameTask("right_hand")
+    ik = qr.IK(human, task, filter=qr.SigmaFilter(0.45, 2.0))
+    rate, duration = 50.0, 0.8
+    clik = track(ik, human.q_rest, reach("r", goal, duration), rate=rate, settle=0.0, feedback_gain=rate)
+    q, plain = human.q_rest, [human.q_rest]
+    for k in range(round(duration * rate)):
+        s = qr.metrics.minimum_jerk((k + 1) / rate / duration)
+        task.set_target(
+            pin.SE3(start.rotation, start.translation + s * (goal.translation - start.translation))
+        )
+        q = ik.step(q, 1.0 / rate).q
+        plain.append(q)
+    np.testing.assert_allclose(clik.q, np.array(plain), atol=1e-12)
 
 
 def test_closed_loop_tracking_does_not_depend_on_the_rate(human):
@@ -69,7 +79,7 @@ def test_closed_loop_tracking_does_not_depend_on_the_rate(human):
         ik = qr.IK(
             human,
             task,
-            posture=qr.PostureTask(human.q_rest, gain=2.0 / rate),
+            posture=qr.PostureTask(human.q_rest, gain=2.0),
             filter=qr.SigmaFilter(0.4, 16.0),
         )
         motion = track(ik, q0, reach("front", goal, 1.2), rate=rate, settle=1.5, feedback_gain=10.0)
@@ -112,3 +122,63 @@ def test_bad_reaches_are_rejected(human):
         track(ik, human.q_rest, reach("x", goal, 1.0), rate=-5.0)
     with pytest.raises(qr.InvalidTargetError):
         track(ik, human.q_rest, reach("x", pin.SE3(np.eye(3), np.array([np.nan, 0.0, 0.0])), 1.0))
+    for gain in (0.0, -2.0, np.nan, np.inf, None):
+        with pytest.raises(
+            qr.InvalidParameterError, match=r"feedback_gain \(1/s\) must be a finite number > 0"
+        ):
+            track(ik, human.q_rest, reach("x", goal, 1.0), feedback_gain=gain)
+    with pytest.raises(qr.InvalidParameterError, match=r"settle \(s\) must be a finite number >= 0"):
+        track(ik, human.q_rest, reach("x", goal, 1.0), settle=-0.1)
+
+
+def test_default_feedback_gain_is_the_tunings():
+    from qpreach.experiment import load_tuning
+    from qpreach.tracking import DEFAULT_FEEDBACK_GAIN
+
+    assert DEFAULT_FEEDBACK_GAIN == load_tuning().feedback_gain == 10.0
+
+
+def test_tracking_leaves_the_callers_tasks_as_they_were(human):
+    """track drives the targets while it runs, then restores them (also a missing one); IK never writes q_ref."""
+    start = frame_pose(human, human.q_rest, "right_hand")
+    hand, head = qr.FrameTask("right_hand"), qr.FrameTask("head", position_cost=0.5)
+    mine = pin.SE3(start.rotation, start.translation + np.array([0.0, 0.0, 0.01]))
+    hand.set_target(mine)
+    q_ref = human.q_rest.copy()
+    posture = qr.PostureTask(q_ref, gain=2.0)
+    ik = qr.IK(human, [hand, head], posture=posture)
+    assert posture.q_ref is not q_ref and np.array_equal(posture.q_ref, human.q_rest)
+    stored = posture.q_ref
+    goal = pin.SE3(start.rotation, start.translation + np.array([0.1, 0.0, 0.0]))
+    motion = track(ik, human.q_rest, reach("r", {"right_hand": goal}, 0.5), rate=50.0)
+    assert motion.movements[0].reached
+    assert hand.target.isApprox(mine, 1e-15) and head.target is None
+    assert posture.q_ref is stored and np.array_equal(stored, human.q_rest)
+    # the head held the pose it had at q0 while tracking ran
+    np.testing.assert_allclose(
+        motion.targets["head"][-1], frame_pose(human, human.q_rest, "head").homogeneous
+    )
+    with pytest.raises(qr.InvalidTargetError):  # a failing track restores them too
+        track(ik, human.q_rest, reach("x", pin.SE3(np.eye(3), np.array([np.nan, 0.0, 0.0])), 1.0))
+    assert hand.target.isApprox(mine, 1e-15) and head.target is None
+
+
+def test_step_reports_velocity_and_errors_in_si_units(human):
+    """velocity = dq/dt; task_error = [p* − p, log3(R* Rᵀ)] (m, rad) per task; weighted_error = the rows' e."""
+    start = frame_pose(human, human.q_rest, "right_hand")
+    turn = pin.utils.rotate("z", 0.2)
+    target = pin.SE3(turn @ start.rotation, start.translation + np.array([0.02, -0.01, 0.03]))
+    hand = qr.FrameTask("right_hand", position_cost=2.0, orientation_cost=0.3, gain=20.0)
+    hand.set_target(target)
+    dt = 0.01
+    step = qr.IK(human, hand).step(human.q_rest, dt)
+    np.testing.assert_allclose(step.velocity, step.dq / dt, rtol=1e-15)
+    assert step.task_error.shape == (1, 6)
+    np.testing.assert_allclose(step.task_error[0, :3], [0.02, -0.01, 0.03], atol=1e-15)
+    np.testing.assert_allclose(step.task_error[0, 3:], [0.0, 0.0, 0.2], atol=1e-12)
+    share = 1.0 - np.exp(-20.0 * dt)
+    np.testing.assert_allclose(
+        step.weighted_error,
+        share * np.r_[2.0 * step.task_error[0, :3], 0.3 * step.task_error[0, 3:]],
+        rtol=1e-12,
+    )

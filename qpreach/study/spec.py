@@ -39,14 +39,13 @@ import os
 import re
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..exceptions import QPReachError, TaskFileError, format_choices
-from ..experiment import Tuning, load_tuning
+from ..experiment import Tuning, load_tuning, task_file
 from ..robot import load_robot
 from .population import SEXES, available_populations, percentile_subject
 
@@ -282,7 +281,7 @@ def _targets(table: dict[str, Any], where: str) -> tuple[list[StudyTarget], floa
 
 def shipped_studies() -> list[str]:
     """Names of the study specs shipped in ``tasks/`` (``study_shelf``)."""
-    folder = Path(str(resources.files("qpreach.task_files")))
+    folder = task_file()
     return sorted(p.stem for p in folder.glob("study_*.toml"))
 
 
@@ -293,7 +292,7 @@ def load_spec(path: str | os.PathLike[str]) -> StudySpec:
     """
     path = Path(path)
     if not path.exists() and str(path) in shipped_studies():
-        path = Path(str(resources.files("qpreach.task_files").joinpath(f"{path}.toml")))
+        path = task_file(f"{path}.toml")
     where = str(path)
     try:
         with open(path, "rb") as handle:

@@ -1,18 +1,21 @@
 """Frame task: bring a frame of the robot to a target pose (position rows, orientation rows, or both).
 
-Rows of the step's least-squares objective ``‖J dq − e‖²`` (DESIGN.md, "The step"):
+Rows of the step's least-squares objective ``‖J dq − e‖²`` (DESIGN.md, "The step"), for a step of ``dt`` s:
 
-- position rows:    ``β · J_p dq ≈ k β (p* − p(q))``                     [m]
-- orientation rows: ``δ · J_r dq ≈ k δ log3(R* R(q)ᵀ)``                  [rad]
+- position rows:    ``β · J_p dq ≈ f β (p* − p(q))``          [m]
+- orientation rows: ``δ · J_r dq ≈ f δ log3(R* R(q)ᵀ)``       [m: δ is in m/rad]
 
 with ``J_p``, ``J_r`` the frame Jacobian in ``LOCAL_WORLD_ALIGNED`` (world-frame linear and angular velocity, as
-the paper's ``Ṙ = [ŵ]R``, eq. 9), ``β`` the position cost, ``δ`` the orientation cost and ``k ∈ (0, 1]`` the gain.
-The ratio ``δ/β`` (m/rad) is the SE(3) length scale of the paper's eq. (11): it says how many metres of hand
-travel one radian of hand rotation is worth, in the error and in the singular values the filter sees.
+the paper's ``Ṙ = [ŵ]R``, eq. 9), ``β`` the position cost (dimensionless), ``δ`` the orientation cost (m/rad) and
+``f = 1 − exp(−k dt)`` the fraction of the error that the gain ``k`` (1/s) asks for in one step
+(:mod:`qpreach.tasks.gain`). The ratio ``δ/β`` (m/rad) is the SE(3) length scale of the paper's eq. (11): it says
+how many metres of hand travel one radian of hand rotation is worth, in the error and in the singular values the
+filter sees. Every row is in metres, the unit of the filter's threshold.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -20,6 +23,10 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ..exceptions import InvalidParameterError, InvalidTargetError
+from ..poses import as_se3
+from .gain import check_rates
+
+__all__ = ["FrameTask", "TaskRows"]
 
 
 class TaskRows(NamedTuple):
@@ -30,28 +37,13 @@ class TaskRows(NamedTuple):
 
 
 def _costs(value: float | npt.ArrayLike, name: str) -> np.ndarray:
-    cost = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    try:
+        cost = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    except (TypeError, ValueError):
+        cost = np.full(3, np.nan)  # not numbers, or not 1 or 3 of them
     if not np.all(np.isfinite(cost)) or np.any(cost < 0):
         raise InvalidParameterError(f"{name} must be finite and >= 0 (scalar or 3 values), got {value!r}")
     return cost
-
-
-def as_se3(target: pin.SE3 | npt.ArrayLike, what: str = "target") -> pin.SE3:
-    """A validated rigid transform from a ``pin.SE3`` or a 4×4 homogeneous matrix."""
-    if isinstance(target, pin.SE3):
-        rotation, translation = np.array(target.rotation), np.array(target.translation)
-    else:
-        matrix = np.asarray(target, dtype=float)
-        if matrix.shape != (4, 4):
-            raise InvalidTargetError(
-                f"{what} must be a pinocchio.SE3 or a 4x4 matrix, got shape {matrix.shape}"
-            )
-        rotation, translation = matrix[:3, :3], matrix[:3, 3]
-    if not (np.all(np.isfinite(rotation)) and np.all(np.isfinite(translation))):
-        raise InvalidTargetError(f"{what} has non-finite entries")
-    if np.abs(rotation.T @ rotation - np.eye(3)).max() > 1e-6 or np.linalg.det(rotation) < 0:
-        raise InvalidTargetError(f"{what} rotation is not a proper rotation matrix (RᵀR ≠ I or det < 0)")
-    return pin.SE3(rotation, translation)
 
 
 class FrameTask:
@@ -59,43 +51,59 @@ class FrameTask:
 
     Args:
         frame: frame name in the robot model (checked when the task is given to :class:`qpreach.IK`).
-        position_cost: β ≥ 0, scalar or per world axis (1/m); zero rows are dropped.
-        orientation_cost: δ ≥ 0, scalar or per world axis (1/rad); zero rows are dropped.
-        gain: k ∈ (0, 1], fraction of the remaining error asked for in one step.
-        length_scale: if given (m/rad), sets ``orientation_cost = length_scale · position_cost`` (eq. 11).
+        position_cost: β ≥ 0, scalar or per world axis (dimensionless: the position rows stay in m); zero rows
+            are dropped.
+        orientation_cost: δ ≥ 0, scalar or per world axis (m/rad: the orientation rows are in m); zero rows are
+            dropped. Default 0 (no orientation rows) unless ``length_scale`` is given.
+        gain: k > 0 (1/s), the rate at which the error is asked to decay: each step of ``dt`` asks for the
+            fraction ``1 − exp(−k dt)`` of it. The default ``inf`` asks for the whole error in every step (as a
+            gain of 1 in mink and pink).
+        length_scale: ℓ ≥ 0 (m/rad): sets ``orientation_cost = ℓ · position_cost`` (eq. 11). Give either this or
+            ``orientation_cost``, not both.
     """
 
     def __init__(
         self,
         frame: str,
         position_cost: float | npt.ArrayLike = 1.0,
-        orientation_cost: float | npt.ArrayLike = 0.0,
-        gain: float = 1.0,
+        orientation_cost: float | npt.ArrayLike | None = None,
+        gain: float = math.inf,
         length_scale: float | None = None,
     ) -> None:
         if not isinstance(frame, str) or not frame:
             raise InvalidParameterError(f"frame must be a non-empty frame name, got {frame!r}")
-        if not (np.isfinite(gain) and 0.0 < gain <= 1.0):
-            raise InvalidParameterError(f"task gain must be in (0, 1], got {gain!r}")
+        self.gain = gain
         beta = _costs(position_cost, "position_cost")
         if length_scale is not None:
-            if not (np.isfinite(length_scale) and length_scale >= 0):
+            if orientation_cost is not None:
                 raise InvalidParameterError(
-                    f"length_scale must be finite and >= 0 (m/rad), got {length_scale!r}"
+                    f"task on {frame!r}: give length_scale (orientation_cost = length_scale · position_cost) "
+                    "or orientation_cost, not both"
                 )
-            delta = beta * float(length_scale)
+            delta = beta * _costs(length_scale, "length_scale (m/rad)")[0]
         else:
-            delta = _costs(orientation_cost, "orientation_cost")
+            delta = _costs(0.0 if orientation_cost is None else orientation_cost, "orientation_cost")
         weight = np.concatenate([beta, delta])
         index = np.flatnonzero(weight > 0.0)
         if index.size == 0:
             raise InvalidParameterError(f"task on {frame!r} has no rows: every cost is zero")
         self.frame = frame
-        self.gain = float(gain)
         self.rows = TaskRows(index=index, weight=weight[index])
         self.position_cost = beta
         self.orientation_cost = delta
         self.target: pin.SE3 | None = None
+
+    @property
+    def gain(self) -> float:
+        """k > 0 (1/s), ``inf`` for the whole error in every step; assignable (validated)."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, value: float) -> None:
+        rate = check_rates(value, "task gain", zero=False)
+        if not isinstance(rate, float):
+            raise InvalidParameterError(f"task gain must be one number of 1/s, got {value!r}")
+        self._gain = rate
 
     @property
     def dim(self) -> int:
@@ -104,33 +112,39 @@ class FrameTask:
 
     @property
     def has_position(self) -> bool:
+        """Whether the task has position rows."""
         return bool(np.any(self.rows.index < 3))
 
     @property
     def has_orientation(self) -> bool:
+        """Whether the task has orientation rows."""
         return bool(np.any(self.rows.index >= 3))
 
     def set_target(self, target: pin.SE3 | npt.ArrayLike) -> None:
         """Set the target pose (world frame): a ``pin.SE3`` or a 4×4 matrix, validated."""
         self.target = as_se3(target, f"target of task {self.frame!r}")
 
-    def error(self, placement: pin.SE3) -> np.ndarray:
-        """Unweighted 6-vector ``[p* − p, log3(R* Rᵀ)]`` (m, rad) at the frame's current ``placement``."""
+    def error(self, placement: pin.SE3, out: np.ndarray | None = None) -> np.ndarray:
+        """Unweighted 6-vector ``[p* − p, log3(R* Rᵀ)]`` (m, rad, world frame) at the frame's ``placement``.
+
+        Written into ``out`` (shape ``(6,)``) when given. Every component is computed, also those of rows the
+        task does not use.
+        """
         if self.target is None:
             raise InvalidTargetError(f"task on {self.frame!r} has no target: call set_target() first")
-        err = np.empty(6)
-        err[:3] = self.target.translation - placement.translation
-        err[3:] = pin.log3(self.target.rotation @ placement.rotation.T)
+        err = np.empty(6) if out is None else out
+        np.subtract(self.target.translation, placement.translation, out=err[:3])
+        err[3:] = pin.log3(self.target.rotation.dot(placement.rotation.T))
         return err
 
     def as_dict(self) -> dict[str, object]:
-        """Plain-data description, for result files."""
+        """Plain-data description, for result files (strict JSON: an infinite gain is the string ``"inf"``)."""
         return {
             "type": "frame",
             "frame": self.frame,
             "position_cost": self.position_cost.tolist(),
             "orientation_cost": self.orientation_cost.tolist(),
-            "gain": self.gain,
+            "gain_per_s": self.gain if math.isfinite(self.gain) else "inf",
         }
 
     def __repr__(self) -> str:

@@ -1,46 +1,91 @@
 """Posture task: a soft pull toward a reference configuration, acting only in the task null space.
 
-The paper's secondary term ``P z`` (eq. 5): ``z = k_p · (q_ref ⊖ q)`` (a tangent vector, rad) is projected on the
-W-weighted null space of the task rows. In the QP it enters as ``c_p · ‖dq − z‖²_N`` with
-``N = L Ṽ_⊥ Ṽ_⊥ᵀ Lᵀ`` (DESIGN.md), so it can never trade task accuracy for posture, whatever ``c_p > 0``.
+The paper's secondary term ``P z`` (eq. 5): over a step of ``dt`` seconds, ``z = f ∘ (q_ref ⊖ q)`` (a tangent
+vector, rad) with ``f = 1 − exp(−k_p dt)`` per velocity coordinate (:mod:`qpreach.tasks.gain`), projected on the
+W-weighted null space of the task rows. In the QP it enters as ``c_p · ‖dq − z‖²_N`` with ``N = L Ṽ_⊥ Ṽ_⊥ᵀ Lᵀ``
+(DESIGN.md), so it can never trade task accuracy for posture, whatever ``c_p > 0``.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
-from ..exceptions import InvalidParameterError
+from ..exceptions import InvalidConfigurationError, InvalidParameterError
+from .gain import check_rates
+
+__all__ = ["DEFAULT_POSTURE_GAIN", "PostureTask"]
+
+#: Default posture gain (1/s): 0.1 of the posture error per step at 100 Hz, the default of the fraction-per-step
+#: gain qpreach had before its gains became rates.
+DEFAULT_POSTURE_GAIN = 100.0 * math.log(1.0 / 0.9)
 
 
 class PostureTask:
     """Soft posture task.
 
     Args:
-        q_ref: reference configuration, shape ``(nq,)`` (checked against the robot by :class:`qpreach.IK`).
-        gain: k_p ∈ [0, 1], fraction of the posture error asked for per step (0: no pull, pure regulariser);
-            a scalar or one value per velocity coordinate, shape ``(nv,)`` (checked by :class:`qpreach.IK`).
+        q_ref: reference configuration, shape ``(nq,)`` (checked against the robot by :class:`qpreach.IK`). The
+            task keeps a read-only copy; assign ``q_ref`` to move the reference.
+        gain: k_p ≥ 0 (1/s), the rate of the pull: each step of ``dt`` asks for ``1 − exp(−k_p dt)`` of the
+            posture error (0: no pull, a pure regulariser; ``inf``: all of it); a scalar or one value per velocity
+            coordinate, shape ``(nv,)`` (checked by :class:`qpreach.IK`). Default :data:`DEFAULT_POSTURE_GAIN`.
         cost: c_p > 0, weight of the null-space term in the QP Hessian (dimensionless).
     """
 
-    def __init__(self, q_ref: npt.ArrayLike, gain: float | npt.ArrayLike = 0.1, cost: float = 1e-2) -> None:
-        gains = np.asarray(gain, dtype=float)
-        if gains.ndim > 1 or not np.all(np.isfinite(gains)) or np.any(gains < 0.0) or np.any(gains > 1.0):
-            raise InvalidParameterError(f"posture gain must be in [0, 1] (scalar or per joint), got {gain!r}")
-        if not (np.isfinite(cost) and cost > 0.0):
+    def __init__(
+        self, q_ref: npt.ArrayLike, gain: float | npt.ArrayLike = DEFAULT_POSTURE_GAIN, cost: float = 1e-2
+    ) -> None:
+        self.gain = gain
+        try:
+            valid_cost = bool(np.isfinite(cost) and cost > 0.0)
+        except TypeError:
+            valid_cost = False
+        if not valid_cost:
             raise InvalidParameterError(f"posture cost must be finite and > 0, got {cost!r}")
-        self.q_ref = np.array(q_ref, dtype=float)
-        self.gain: float | np.ndarray = float(gains) if gains.ndim == 0 else gains.copy()
+        self.q_ref = q_ref
         self.cost = float(cost)
 
+    @property
+    def q_ref(self) -> np.ndarray:
+        """The reference configuration (a read-only copy of what was assigned)."""
+        return self._q_ref
+
+    @q_ref.setter
+    def q_ref(self, value: npt.ArrayLike) -> None:
+        try:
+            q_ref = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidConfigurationError(f"posture q_ref is not a numeric vector: {value!r}") from None
+        q_ref.flags.writeable = False  # changed by assignment only, which IK sees
+        self._q_ref = q_ref
+
+    @property
+    def gain(self) -> float | np.ndarray:
+        """k_p ≥ 0 (1/s), a float or one value per velocity coordinate; assignable (validated)."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, value: float | npt.ArrayLike) -> None:
+        self._gain = check_rates(value, "posture gain", zero=True)
+
     def as_dict(self) -> dict[str, object]:
-        """Plain-data description, for result files."""
+        """Plain-data description, for result files (strict JSON: an infinite gain is the string ``"inf"``)."""
+        gains = np.asarray(self.gain).tolist()
         return {
             "type": "posture",
             "q_ref": self.q_ref.tolist(),
-            "gain": np.asarray(self.gain).tolist(),
+            "gain_per_s": _json(gains),
             "cost": self.cost,
         }
 
     def __repr__(self) -> str:
         return f"PostureTask(gain={np.asarray(self.gain).tolist()}, cost={self.cost})"
+
+
+def _json(value: float | list[float]) -> float | str | list[float | str]:
+    if isinstance(value, list):
+        return [v if math.isfinite(v) else "inf" for v in value]
+    return value if math.isfinite(value) else "inf"

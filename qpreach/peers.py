@@ -1,8 +1,12 @@
 """One IK step of the same problem in qpreach, pink and mink, for ``qpreach bench`` and the cross-check tests.
 
-The problem (:class:`StepSpec`): a pose task on one frame (position cost β, orientation cost δ, gain k), a
-posture task toward ``q_ref`` (gain k_p, cost c_p) and the joint position and velocity limits, stepped at
-``dt``. Each library builds and solves its own QP with the named qpsolvers backend:
+Needs the optional peers (``pip install 'qpreach[bench]'``: mink, pin-pink, mujoco).
+
+The problem (:class:`StepSpec`): a pose task on one frame (position cost β, orientation cost δ, gain k in 1/s), a
+posture task toward ``q_ref`` (gain k_p in 1/s, cost c_p) and the joint position and velocity limits, stepped at
+``dt``. pink's and mink's gains are fractions per step: they get ``1 − exp(−k dt)``, the fraction qpreach's
+gains ask for (:func:`qpreach.tasks.fraction_per_step`). Each library builds and solves its own QP with the named
+qpsolvers backend:
 
 - **qpreach** (:class:`QPReachStepper`): ``IK.step``. Rows ``β J_p``, ``δ J_r`` in ``LOCAL_WORLD_ALIGNED`` with
   the errors ``p* − p`` and ``log3(R* Rᵀ)``; the α(σ) filter; the metric W (inertia by default); the posture in the
@@ -22,6 +26,7 @@ tree traversal: :func:`joint_permutation`) and advances the stepper's own config
 
 from __future__ import annotations
 
+import math
 import warnings
 import xml.etree.ElementTree as ET
 from typing import Any, NamedTuple
@@ -35,6 +40,20 @@ import pinocchio as pin
 import qpreach as qr
 from qpreach.exceptions import RobotLoadError
 from qpreach.solvers import OPTIONS
+from qpreach.tasks import fraction_per_step
+
+__all__ = [
+    "PEER_DAMPING",
+    "STEPPERS",
+    "MinkStepper",
+    "PinkStepper",
+    "QPReachStepper",
+    "StepSpec",
+    "joint_permutation",
+    "kinematic_urdf",
+    "make_stepper",
+    "mujoco_model",
+]
 
 #: Tikhonov damping of pink and mink, their default (1e-12): negligible next to the posture cost.
 PEER_DAMPING = 1e-12
@@ -45,11 +64,11 @@ class StepSpec(NamedTuple):
 
     Attributes:
         frame: task frame (a Pinocchio frame; a MuJoCo body of the same name).
-        position_cost: β (1/m).
-        orientation_cost: δ (1/rad).
-        gain: task gain k ∈ (0, 1].
+        position_cost: β (dimensionless; rows in m).
+        orientation_cost: δ (m/rad; rows in m).
+        gain: task gain k > 0 (1/s; ``inf``: the whole error every step, a gain of 1 in pink and mink).
         q_ref: posture reference (nq,), Pinocchio order; ``None``: no posture task.
-        posture_gain: k_p ∈ [0, 1].
+        posture_gain: k_p ≥ 0 (1/s).
         posture_cost: c_p > 0 (pink and mink get the cost ``√c_p``, squared in their Hessian).
         threshold: filter ε of qpreach (0: no filter).
         max_damping: filter λ_max of qpreach.
@@ -60,9 +79,9 @@ class StepSpec(NamedTuple):
     frame: str
     position_cost: float = 1.0
     orientation_cost: float = 0.1
-    gain: float = 1.0
+    gain: float = math.inf
     q_ref: np.ndarray | None = None
-    posture_gain: float = 0.1
+    posture_gain: float = 10.0
     posture_cost: float = 1e-2
     threshold: float = 0.1
     max_damping: float = 0.05
@@ -106,7 +125,46 @@ class QPReachStepper:
         return step.dq
 
 
-class PinkStepper:
+class _PeerStepper:
+    """What pink's and mink's steppers share: their gains are fractions per step of the spec's rates."""
+
+    task: Any
+    posture: Any
+    tasks: list[Any]
+    limits: list[Any]
+    solver: str
+    damping: float
+    options: dict[str, Any]
+    rates: tuple[float, float]  # task and posture gains (1/s)
+    dt: float  # the step the gains were set for
+
+    def _gains_for(self, dt: float) -> None:
+        """Set the gains to ``1 − exp(−k dt)`` of the rates, once per step length."""
+        if dt != self.dt:
+            self.task.gain = float(fraction_per_step(float(self.rates[0]), dt))
+            if self.posture is not None:
+                self.posture.gain = float(fraction_per_step(float(self.rates[1]), dt))
+            self.dt = dt
+
+    def _velocity(self, solve_ik: Any, configuration: Any, dt: float, **extra: Any) -> np.ndarray:
+        """The library's ``solve_ik`` on this stepper's tasks, limits, backend and options."""
+        self._gains_for(dt)
+        configuration.update(self.q_library)
+        with warnings.catch_warnings():  # qpsolvers warns when it converts dense matrices for sparse backends
+            warnings.simplefilter("ignore")
+            return solve_ik(
+                configuration,
+                self.tasks,
+                dt,
+                solver=self.solver,
+                damping=self.damping,
+                limits=self.limits,
+                **extra,
+                **self.options,
+            )
+
+
+class PinkStepper(_PeerStepper):
     """``pink.solve_ik`` on ``spec`` with pink's FrameTask, PostureTask, ConfigurationLimit and VelocityLimit."""
 
     library = "pink"
@@ -115,16 +173,15 @@ class PinkStepper:
         model = pin.Model(robot.model)  # pink caches its limits on the model object: keep ours clean
         self.configuration = pink.Configuration(model, model.createData(), np.array(q0, dtype=float))
         self.task = pink.FrameTask(
-            spec.frame,
-            position_cost=spec.position_cost,
-            orientation_cost=spec.orientation_cost,
-            gain=spec.gain,
+            spec.frame, position_cost=spec.position_cost, orientation_cost=spec.orientation_cost
         )
         self.tasks: list[Any] = [self.task]
+        self.posture = None
         if spec.q_ref is not None:
-            posture = pink.PostureTask(cost=float(np.sqrt(spec.posture_cost)), gain=spec.posture_gain)
-            posture.set_target(np.array(spec.q_ref, dtype=float))
-            self.tasks.append(posture)
+            self.posture = pink.PostureTask(cost=float(np.sqrt(spec.posture_cost)))
+            self.posture.set_target(np.array(spec.q_ref, dtype=float))
+            self.tasks.append(self.posture)
+        self.rates, self.dt = (spec.gain, spec.posture_gain), math.nan
         self.limits = [
             pink.limits.ConfigurationLimit(model, config_limit_gain=1.0),
             pink.limits.VelocityLimit(model, robot.velocity_limit),
@@ -135,21 +192,13 @@ class PinkStepper:
     def set_target(self, target: pin.SE3) -> None:
         self.task.set_target(target)
 
+    @property
+    def q_library(self) -> np.ndarray:
+        return self.q
+
     def step(self, dt: float) -> np.ndarray:
         configuration = self.configuration
-        configuration.update(self.q)
-        with warnings.catch_warnings():  # qpsolvers warns when it converts dense matrices for sparse backends
-            warnings.simplefilter("ignore")
-            velocity = pink.solve_ik(
-                configuration,
-                self.tasks,
-                dt,
-                solver=self.solver,
-                damping=self.damping,
-                limits=self.limits,
-                safety_break=False,
-                **self.options,
-            )
+        velocity = self._velocity(pink.solve_ik, configuration, dt, safety_break=False)
         self.q = configuration.integrate(velocity, dt)
         return velocity * dt
 
@@ -206,7 +255,7 @@ def joint_permutation(robot: qr.Robot, model: mujoco.MjModel) -> np.ndarray:
     return perm
 
 
-class MinkStepper:
+class MinkStepper(_PeerStepper):
     """``mink.solve_ik`` on ``spec`` with mink's FrameTask, PostureTask, ConfigurationLimit and VelocityLimit."""
 
     library = "mink"
@@ -219,17 +268,15 @@ class MinkStepper:
             raise RobotLoadError(f"frame {spec.frame!r} is not a MuJoCo body of {robot.name!r}")
         self.configuration = mink.Configuration(model)
         self.task = mink.FrameTask(
-            spec.frame,
-            "body",
-            position_cost=spec.position_cost,
-            orientation_cost=spec.orientation_cost,
-            gain=spec.gain,
+            spec.frame, "body", position_cost=spec.position_cost, orientation_cost=spec.orientation_cost
         )
         self.tasks: list[Any] = [self.task]
+        self.posture = None
         if spec.q_ref is not None:
-            posture = mink.PostureTask(model, cost=float(np.sqrt(spec.posture_cost)), gain=spec.posture_gain)
-            posture.set_target(np.asarray(spec.q_ref, dtype=float)[self.perm])
-            self.tasks.append(posture)
+            self.posture = mink.PostureTask(model, cost=float(np.sqrt(spec.posture_cost)))
+            self.posture.set_target(np.asarray(spec.q_ref, dtype=float)[self.perm])
+            self.tasks.append(self.posture)
+        self.rates, self.dt = (spec.gain, spec.posture_gain), math.nan
         velocities = {
             model.joint(k).name: float(robot.velocity_limit[self.perm[model.jnt_dofadr[k]]])
             for k in range(model.njnt)
@@ -257,20 +304,13 @@ class MinkStepper:
     def set_target(self, target: pin.SE3) -> None:
         self.task.set_target(mink.SE3.from_matrix((self.world * target).homogeneous))
 
+    @property
+    def q_library(self) -> np.ndarray:
+        return self.q_mj
+
     def step(self, dt: float) -> np.ndarray:
         configuration = self.configuration
-        configuration.update(self.q_mj)
-        with warnings.catch_warnings():  # qpsolvers warns when it converts dense matrices for sparse backends
-            warnings.simplefilter("ignore")
-            velocity = mink.solve_ik(
-                configuration,
-                self.tasks,
-                dt,
-                solver=self.solver,
-                damping=self.damping,
-                limits=self.limits,
-                **self.options,
-            )
+        velocity = self._velocity(mink.solve_ik, configuration, dt)
         self.q_mj = configuration.integrate(velocity, dt)
         return (velocity * dt)[self.inverse]
 

@@ -1,4 +1,4 @@
-"""The tuning sweep of ``qpreach reproduce --sweep``: LI of tests 1 and 2 over (threshold, max_damping).
+"""The tuning sweep (``qpreach reproduce --sweep``): LI of tests 1 and 2 over (threshold, max_damping).
 
 Each grid point runs test 1 and test 2 at a coarse rate (the tracking is rate-independent, see
 :func:`qpreach.tracking.track`) with the rest of the tuning unchanged, and records the largest LI of the
@@ -9,10 +9,15 @@ tuning of ``tasks/tuning.toml`` sits: test 1 straight (LI < 5 %), test 2 inside 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .experiment import Tuning
+
+__all__ = ["DAMPINGS", "RATE", "THRESHOLDS", "run_sweep", "sweep_grid"]
 
 #: grid of the sweep: thresholds ε and dampings λ_max
 THRESHOLDS = np.round(np.linspace(0.30, 0.50, 9), 3)
@@ -22,14 +27,14 @@ RATE = 50.0
 
 
 def sweep_grid(
-    tuning: Any, thresholds: np.ndarray, dampings: np.ndarray, rate: float = RATE
-) -> dict[str, Any]:
+    tuning: Tuning, thresholds: np.ndarray, dampings: np.ndarray, rate: float = RATE
+) -> dict[str, np.ndarray]:
     """LI of test 2, max LI of test 1 and 'all reached' at each ``(thresholds[i], dampings[j])``."""
     from tqdm import tqdm
 
-    from qpreach.experiment import load_experiment, run_experiment
-    from qpreach.filter import SigmaFilter
-    from qpreach.robot import load_robot
+    from .experiment import load_experiment, run_experiment
+    from .filter import SigmaFilter
+    from .robot import load_robot
 
     test1, test2 = load_experiment("test1"), load_experiment("test2")
     robot = load_robot(test1.robot, **test1.robot_parameters)
@@ -55,23 +60,24 @@ def sweep_grid(
     }
 
 
-def run_sweep(tuning: Any, out: Path) -> dict[str, Any]:
-    """Sweep the default grid, write ``sweep.png``; return the JSON-ready summary."""
-    from qpreach import plots
+def run_sweep(tuning: Tuning, out: Path, criteria: Mapping[str, Any]) -> dict[str, Any]:
+    """Sweep the default grid, write ``sweep.png``; return the JSON-ready summary.
 
-    from .reproduce import CRITERIA
+    ``criteria`` are the reproduction's limits: ``test1_max_li`` (%) and ``test2_li_band`` (low, high) (%).
+    """
+    from . import plots
 
     grid = sweep_grid(tuning, THRESHOLDS, DAMPINGS)
     chosen = (tuning.filter.threshold, tuning.filter.max_damping)
-    band = CRITERIA["test2_li_band"]
-    figure = plots.sweep_maps(grid, chosen, band, CRITERIA["test1_max_li"])
+    band = criteria["test2_li_band"]
+    figure = plots.sweep_maps(grid, chosen, band, criteria["test1_max_li"])
     plots.save(figure, out / "sweep.png")
-    ok = (grid["test1_max_li"] < CRITERIA["test1_max_li"]) & (grid["test2_li"] >= band[0])
+    ok = (grid["test1_max_li"] < criteria["test1_max_li"]) & (grid["test2_li"] >= band[0])
     ok &= (grid["test2_li"] <= band[1]) & grid["reached"]
     summary = (
         f"Sweep at {RATE:g} Hz over threshold ε ∈ [{THRESHOLDS[0]:g}, {THRESHOLDS[-1]:g}] and max_damping "
         f"λ_max ∈ [{DAMPINGS[0]:g}, {DAMPINGS[-1]:g}]: {int(ok.sum())} of {ok.size} tunings keep every test-1 reach "
-        f"straight (LI < {CRITERIA['test1_max_li']:g} %), put test 2 inside the captured band "
+        f"straight (LI < {criteria['test1_max_li']:g} %), put test 2 inside the captured band "
         f"[{band[0]:g}, {band[1]:g}] % and end every reach on target; the tuning (ε = {chosen[0]:g}, "
         f"λ_max = {chosen[1]:g}) is marked ★."
     )
