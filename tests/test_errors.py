@@ -108,6 +108,12 @@ def test_solver_failure_names_the_solver_and_its_status(panda):
     with pytest.raises(qr.SolverFailure, match="'osqp' failed: status maximum iterations reached") as info:
         ik.step(robot.q_rest, 0.01)
     assert info.value.solver == "osqp"
+    if "ecos" in qpsolvers.available_solvers:  # ECOS reports its exit flag and what it means
+        ik = qr.IK(robot, task, solver="ecos", shortcut=False, solver_options={"max_iters": 1})
+        with pytest.raises(
+            qr.SolverFailure, match=r"'ecos' failed: status -1 \(Maximum number of iterations"
+        ):
+            ik.step(robot.q_rest, 0.01)
 
 
 def test_bad_costs_and_gains():

@@ -10,17 +10,20 @@ uses an m×m eigen-decomposition instead), and
 Its solution (quadprog, a dual active-set method exact to rounding) is checked against the KKT conditions, then
 each backend's ``IK.step`` (``shortcut=False``) against it.
 
-Tolerances (measured over 360 such problems, 30 seeds). The active-set and proximal backends daqp, quadprog
-and proxqp land on the optimum: ``dq`` agrees to 1e-6 rad (measured ≤ 1.1e-7). The others stop on residuals and
-duality gaps: interior-point methods (clarabel, cvxopt, ecos, piqp), HiGHS's QP solver, proximal ALM at 1e-10
-(qpalm) and ADMM (osqp, whose polishing is exact when it succeeds; scs). With the inertia metric H is very
-ill-conditioned (cond(H) up to 6e9 on gepetto_human: W = M n / tr M has eigenvalues from 1e-3 to 12, and along
-the light distal segments the only curvature is the small null-space term ``c_p N``), so a tiny objective error
-moves ``dq`` far along those flat directions — up to 7e-2 rad for HiGHS, 1e-3 for piqp and ECOS — while the
-objective stays within 1e-9 – 4e-6 of the optimum (HiGHS: 7e-4 on the smallest steps). For them the test asserts
-what their stopping rules guarantee: feasibility, and an objective within :data:`OBJECTIVE_RTOL` of the optimum
-(relative; 1e-7 by default, 1e-6 for piqp, 3e-3 for HiGHS: 4–70× the worst measured), which bounds the error in
-the H-norm: ``‖dq − dq*‖_H ≤ √(2 (f(dq) − f*))``.
+Tolerances, from 360 such problems (both robots, both metrics, the three cases, 30 seeds; the test runs 12 of
+them). The active-set and proximal backends daqp, quadprog and proxqp land on the optimum: ``dq`` agrees to 1e-6
+rad (measured ≤ 2.7e-9 for daqp and quadprog, 3.1e-7 for proxqp). The others stop on residuals and duality gaps:
+interior-point methods (clarabel, cvxopt, ECOS, piqp), HiGHS's QP solver, proximal ALM at 1e-10 (qpalm) and ADMM
+(osqp, whose polishing is exact when it succeeds; scs). With the inertia metric H is very ill-conditioned (cond(H)
+up to 6e9 on gepetto_human: W = M n / tr M has eigenvalues from 1e-3 to 12, and along the light distal segments
+the only curvature is the small null-space term ``c_p N``), so a tiny objective error moves ``dq`` far along those
+flat directions — up to 0.14 rad for piqp, 7e-2 for HiGHS, 3e-2 for ECOS and clarabel, 1e-2 for osqp, 2e-5 for
+cvxopt and scs — while the objective stays close to the optimum: relative gaps measured ≤ 2.8e-6 (piqp), 1.4e-6
+(ECOS), 9e-8 (clarabel), 1.4e-8 (osqp), 1.3e-9 (scs), 3e-11 (cvxopt), 7e-11 (qpalm); HiGHS up to 7e-4 on the
+smallest steps (HiGHS's figures are from the earlier run of this sweep: it takes over 30 minutes here). For them the test asserts what their
+stopping rules guarantee: feasibility, and an objective within :data:`OBJECTIVE_RTOL` of the optimum (relative;
+1e-7 by default, 1e-6 for clarabel, 1e-5 for piqp and ECOS, 3e-3 for HiGHS), which bounds the error in the
+H-norm: ``‖dq − dq*‖_H ≤ √(2 (f(dq) − f*))``. The README states the same split (exact / feasible and near-optimal).
 """
 
 from __future__ import annotations
@@ -40,14 +43,12 @@ METRICS = ("inertia", "identity")
 EXACT = frozenset({"daqp", "quadprog", "proxqp"})
 DQ_TOL = 1e-6  # rad
 #: relative objective tolerance of the other backends (default 1e-7)
-OBJECTIVE_RTOL = {"piqp": 1e-6, "highs": 3e-3}
+OBJECTIVE_RTOL = {"clarabel": 1e-6, "piqp": 1e-5, "ecos": 1e-5, "highs": 3e-3}
 DT = 0.02  # s
-#: Known failures of qpreach.solvers on these problems, not of the QP: ECOS stops with exit flag 10 ("close to
-#: optimal") at the 1e-10 tolerances of qpreach.solvers.OPTIONS, and OSQP at 1e-9 ends "solved inaccurate" on a
-#: few of them (1 in 360); qpsolvers reports both as no solution (ECOS's iterate is then within 3e-6 rad of daqp's).
-INACCURATE_XFAIL = (
-    "ECOS exit flag 10 / OSQP 'solved inaccurate' at qpreach's tight tolerances (qpsolvers: not found)"
-)
+#: The known failure (README, "QP backends"): ECOS stops with exit flag 10 ("Close to optimal solution found") at
+#: the 1e-10 tolerances of qpreach.solvers.OPTIONS on 1 of the 360 problems, which qpsolvers reports as no solution;
+#: the step raises SolverFailure naming ECOS and that status. OSQP at 1e-9 may end "solved inaccurate" (0 of 360 now).
+KNOWN_FAILURES = {"ecos": "status 10 (Close to optimal solution found)", "osqp": "inaccurate"}
 REFERENCE_SOLVER = next(s for s in ("quadprog", "daqp", "proxqp") if s in qpsolvers.available_solvers)
 
 
@@ -141,8 +142,8 @@ class Problem:
         try:
             return ik.step(self.q, self.dt)
         except qr.SolverFailure as exc:
-            if solver == "ecos" or (solver == "osqp" and "inaccurate" in str(exc)):
-                pytest.xfail(INACCURATE_XFAIL)
+            if solver in KNOWN_FAILURES and KNOWN_FAILURES[solver] in str(exc):
+                pytest.xfail(f"known {solver} failure: {exc}")
             raise
 
     def bound_kinds(self, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
