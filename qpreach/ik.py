@@ -45,7 +45,7 @@ from .solvers import check_solver, solve_qp
 from .spectrum import Spectrum, spectrum
 from .tasks import FrameTask, PostureTask, fraction_per_step
 
-__all__ = ["DEFAULT_NULLSPACE_COST", "IK", "METRICS", "Metric", "Step"]
+__all__ = ["DEFAULT_NULLSPACE_COST", "IK", "METRICS", "Step"]
 
 METRICS = ("inertia", "identity")
 
@@ -87,14 +87,6 @@ class Step(NamedTuple):
     status: str
     weighted_error: np.ndarray
     task_error: np.ndarray
-
-
-class Metric(NamedTuple):
-    """The metric stage: ``W = scale · M`` (or ``I``) and ``W⁻¹Jᵀ`` (n×m)."""
-
-    M: np.ndarray | None  # crba's mass matrix (upper triangle valid), None for the identity metric
-    scale: float  # n / tr M (1 for the identity)
-    WiJt: np.ndarray  # W⁻¹ Jᵀ
 
 
 class _BoundTask(NamedTuple):
@@ -214,9 +206,9 @@ class IK:
             raise InvalidParameterError(f"dt must be a finite number of seconds > 0, got {dt!r}")
         J, e = self._task_rows(q, dt)
         z, c_p = self._posture_term(q, dt)
-        metric = self._metric(q, J)
-        spec = spectrum(J @ metric.WiJt, self._filter, self._threshold, self._zeros_m)
-        dq = self._closed_form(J, e, z, metric, spec)
+        M, scale, WiJt = self._metric(q, J)
+        spec = spectrum(J @ WiJt, self._filter, self._threshold, self._zeros_m)
+        dq = self._closed_form(J, e, z, WiJt, spec)
         lower, upper, _ = self.limits.box(q, dt)
         rows = self._inequalities(q, dt)
         # the closed form is the optimum when it meets every constraint and every joint is inside its range
@@ -231,7 +223,7 @@ class IK:
             return self._result(q, dq, dt, spec, None, None, "closed_form", "closed_form")
         outside = self.limits.clip_outside(lower, upper, dt)  # in place
         box = Box(lower, upper)
-        objective = self._objective(J, e, z, c_p, metric, spec)
+        objective = self._objective(J, e, z, c_p, M, scale, spec)
         # the solution is at most the unconstrained step and at most the widest bound
         scale = min(np.abs(dq).max(), self.limits.velocity_max * dt)
         dq = self._solve(objective, box, rows, scale)
@@ -247,12 +239,16 @@ class IK:
         the unweighted 6-vector errors land in ``self._task_error``.
         """
         model, data = self.robot.model, self.robot.data
-        pin.computeJointJacobians(model, data, q)
+        single = len(self._bound) == 1
+        if not single:  # every joint's Jacobian once, then each frame's
+            pin.computeJointJacobians(model, data, q)
         for task, frame_id, J_rows, e_rows, error, select, weight, row_weight in self._bound:
-            placement = pin.updateFramePlacement(model, data, frame_id)
-            task.error(placement, out=error)
-            # (6,) when nv = 1: reshape keeps it 6×nv
-            J6 = pin.getFrameJacobian(model, data, frame_id, _LWA).reshape(6, -1)
+            if single:  # kinematics and the one frame's Jacobian only (cheaper than every joint's)
+                J6 = pin.computeFrameJacobian(model, data, q, frame_id, _LWA)
+            else:
+                J6 = pin.getFrameJacobian(model, data, frame_id, _LWA)
+            task.error(pin.updateFramePlacement(model, data, frame_id), out=error)
+            J6 = J6.reshape(6, -1)  # (6,) when nv = 1: reshape keeps it 6×nv
             np.multiply(weight, J6[select], out=J_rows)
             rate = task.gain
             fraction = 1.0 if dt is None or rate == math.inf else fraction_per_step(rate, dt)
@@ -273,10 +269,11 @@ class IK:
             self._check_posture_gain(self.robot, gain)
         return fraction_per_step(gain, dt) * pin.difference(self.robot.model, q, q_ref), posture.cost
 
-    def _metric(self, q: np.ndarray, J: np.ndarray) -> Metric:
-        """``W = M(q)·n/tr M(q)`` through its Cholesky factor (Pinocchio), or ``W = I``; and ``W⁻¹Jᵀ``."""
+    def _metric(self, q: np.ndarray, J: np.ndarray) -> tuple[np.ndarray | None, float, np.ndarray]:
+        """``(M, scale, W⁻¹Jᵀ)``: ``W = scale·M`` with ``M = M(q)`` from ``crba`` (upper triangle valid) and
+        ``scale = n/tr M``, ``W⁻¹Jᵀ`` (n×m) through Pinocchio's Cholesky factor; ``(None, 1, Jᵀ)`` for ``W = I``."""
         if self.metric != "inertia":
-            return Metric(None, 1.0, J.T)
+            return None, 1.0, J.T
         model, data = self.robot.model, self.robot.data
         M = pin.crba(model, data, q, _WORLD)  # the WORLD convention is the faster of the two
         scale = model.nv / M.diagonal().sum()  # W = scale·M, tr W = n
@@ -290,13 +287,13 @@ class IK:
         JWi *= 1.0 / scale
         if not math.isfinite(JWi.sum()):  # a singular M (massless bodies): say so, not "solver failed"
             raise self.robot.singular_metric_error(M)
-        return Metric(M, scale, JWi.T)
+        return M, scale, JWi.T
 
     def _closed_form(
-        self, J: np.ndarray, e: np.ndarray, z: np.ndarray, metric: Metric, spec: Spectrum
+        self, J: np.ndarray, e: np.ndarray, z: np.ndarray, WiJt: np.ndarray, spec: Spectrum
     ) -> np.ndarray:
         """The paper's step ``dq = W⁻¹Jᵀ(G + F)⁻¹e + P_W z = z + W⁻¹JᵀU[(Σ² + A²)⁻¹Uᵀe − Σ⁻²UᵀJz]``."""
-        U, WiJt = spec.U, metric.WiJt
+        U = spec.U
         if spec.f_inv is spec.g_inv:  # nothing filtered: dq = z + W⁻¹JᵀG⁻¹(e − Jz)
             return z + WiJt @ (U @ (spec.g_inv * (U.T @ (e - J @ z))))
         return z + WiJt @ (U @ (spec.f_inv * (U.T @ e) - spec.g_inv * (U.T @ (J @ z))))
@@ -306,10 +303,17 @@ class IK:
         return None
 
     def _objective(
-        self, J: np.ndarray, e: np.ndarray, z: np.ndarray, c_p: float, metric: Metric, spec: Spectrum
+        self,
+        J: np.ndarray,
+        e: np.ndarray,
+        z: np.ndarray,
+        c_p: float,
+        M: np.ndarray | None,
+        scale: float,
+        spec: Spectrum,
     ) -> Objective:
         """``H = c_p W + Bᵀ diag(1 + (α² − c_p)/σ²) B``, ``g = −Bᵀ(Uᵀe − c_p Σ⁻² B z) − c_p W z``, ``B = UᵀJ``."""
-        W = self._metric_matrix(metric)
+        W = self._metric_matrix(M, scale)
         U, g_inv = spec.U, spec.g_inv
         B = U.T @ J
         H = B.T @ ((1.0 + (spec.alpha2 - c_p) * g_inv)[:, None] * B)
@@ -373,12 +377,12 @@ class IK:
                 f"posture gain has {np.size(gain)} values; robot {robot.name!r} has nv={robot.nv}"
             )
 
-    def _metric_matrix(self, metric: Metric) -> np.ndarray:
-        """The metric W (n×n): the normalised mass matrix from ``crba`` (upper triangle), or I."""
-        if metric.M is None:
+    def _metric_matrix(self, M: np.ndarray | None, scale: float) -> np.ndarray:
+        """The metric W (n×n): ``scale·M`` from ``crba``'s upper triangle, or I."""
+        if M is None:
             return np.eye(self.robot.nv)
-        W = np.where(self._strict_lower, metric.M.T, metric.M)
-        W *= metric.scale
+        W = np.where(self._strict_lower, M.T, M)
+        W *= scale
         return W
 
     def linearize(self, q: np.ndarray, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:

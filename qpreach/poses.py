@@ -7,6 +7,8 @@ inputs) applies this test, with this tolerance.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
@@ -18,21 +20,39 @@ __all__ = ["ROTATION_TOLERANCE", "as_se3", "check_rotations", "frame_pose", "rot
 
 #: Tolerance on ``‖RᵀR − I‖_F`` and ``|det R − 1|`` of an input rotation matrix.
 ROTATION_TOLERANCE = 1e-6
+_EYE = np.eye(3)
 
 
 def rotation_defects(rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``‖RᵀR − I‖_F`` and ``det R`` of each of ``rotations`` (N, 3, 3), finite entries assumed."""
-    gram = np.einsum("kji,kjl->kil", rotations, rotations) - np.eye(3)
+    gram = np.einsum("kji,kjl->kil", rotations, rotations) - _EYE
     return np.linalg.norm(gram, axis=(1, 2)), np.linalg.det(rotations)
+
+
+def _defects(R: np.ndarray) -> tuple[float, float]:
+    """:func:`rotation_defects` of one matrix in plain arithmetic: a target is checked at every control step,
+    where the batched routines cost ~10 µs."""
+    gram = R.T @ R
+    gram -= _EYE
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    return math.sqrt(float(gram.ravel() @ gram.ravel())), a * (e * i - f * h) - b * (d * i - f * g) + c * (
+        d * h - e * g
+    )
 
 
 def check_rotations(
     rotations: np.ndarray, what: str, error: type[QPReachError] = InvalidTargetError
 ) -> np.ndarray:
     """``rotations`` (N, 3, 3) unchanged if every one is a proper rotation, else ``error`` naming the first."""
-    if not np.all(np.isfinite(rotations)):
+    if not math.isfinite(float(rotations.ravel() @ rotations.ravel())):
         raise error(f"{what} has non-finite entries")
-    defect, det = rotation_defects(rotations)
+    if len(rotations) == 1:
+        one, det1 = _defects(rotations[0])
+        if one <= ROTATION_TOLERANCE and abs(det1 - 1.0) <= ROTATION_TOLERANCE:
+            return rotations
+        defect, det = np.array([one]), np.array([det1])
+    else:
+        defect, det = rotation_defects(rotations)
     bad = np.flatnonzero((defect > ROTATION_TOLERANCE) | (np.abs(det - 1.0) > ROTATION_TOLERANCE))
     if bad.size:
         k = int(bad[0])
@@ -47,7 +67,7 @@ def check_rotations(
 def as_se3(target: pin.SE3 | npt.ArrayLike, what: str = "target") -> pin.SE3:
     """A validated rigid transform (a copy) from a ``pin.SE3`` or a 4×4 homogeneous matrix (m)."""
     if isinstance(target, pin.SE3):
-        rotation, translation = np.array(target.rotation), np.array(target.translation)
+        rotation, translation = target.rotation, target.translation  # pin.SE3 hands out copies
     else:
         try:
             matrix = np.asarray(target, dtype=float)
@@ -58,7 +78,7 @@ def as_se3(target: pin.SE3 | npt.ArrayLike, what: str = "target") -> pin.SE3:
                 f"{what} must be a pinocchio.SE3 or a 4x4 matrix, got shape {matrix.shape}"
             )
         rotation, translation = matrix[:3, :3], matrix[:3, 3]
-    if not np.all(np.isfinite(translation)):
+    if not math.isfinite(translation @ translation):
         raise InvalidTargetError(f"{what} has non-finite entries")
     check_rotations(rotation[None], f"{what} rotation")
     return pin.SE3(rotation, translation)

@@ -21,6 +21,8 @@ __all__ = ["KERNEL_RTOL", "Spectrum", "spectrum"]
 #: Singular values below this fraction of σ_max are treated as exact kernel directions.
 KERNEL_RTOL = 1e-6
 
+_new = tuple.__new__  # builds a Spectrum without the generated __new__'s argument handling (0.2 µs per step)
+
 
 class Spectrum(NamedTuple):
     """Eigen-decomposition of ``G`` with the filter applied; arrays of shape ``(m,)`` but ``U`` (m×m).
@@ -57,4 +59,4 @@ def spectrum(G: np.ndarray, flt: SigmaFilter, threshold: float, zeros: np.ndarra
         with np.errstate(divide="ignore"):
             g_inv = np.where(kernel, 0.0, 1.0 / lam)
             f_inv = np.where(kernel & (alpha2 <= 0.0), 0.0, 1.0 / (lam + alpha2))
-    return Spectrum(sigma, U, alpha2, g_inv, f_inv, filtered)
+    return _new(Spectrum, (sigma, U, alpha2, g_inv, f_inv, filtered))

@@ -91,7 +91,19 @@ class FrameTask:
         self.rows = TaskRows(index=index, weight=weight[index])
         self.position_cost = beta
         self.orientation_cost = delta
-        self.target: pin.SE3 | None = None
+        self.target = None
+
+    @property
+    def target(self) -> pin.SE3 | None:
+        """The target pose (world frame, m), or ``None``; :meth:`set_target` validates what it is given."""
+        return self._target
+
+    @target.setter
+    def target(self, value: pin.SE3 | None) -> None:
+        self._target = value
+        # the step reads these every time: pin.SE3's properties convert to numpy on each access
+        self._target_p = None if value is None else np.array(value.translation)
+        self._target_R = None if value is None else np.array(value.rotation)
 
     @property
     def gain(self) -> float:
@@ -130,11 +142,11 @@ class FrameTask:
         Written into ``out`` (shape ``(6,)``) when given. Every component is computed, also those of rows the
         task does not use.
         """
-        if self.target is None:
+        if self._target is None:
             raise InvalidTargetError(f"task on {self.frame!r} has no target: call set_target() first")
         err = np.empty(6) if out is None else out
-        np.subtract(self.target.translation, placement.translation, out=err[:3])
-        err[3:] = pin.log3(self.target.rotation.dot(placement.rotation.T))
+        np.subtract(self._target_p, placement.translation, out=err[:3])
+        err[3:] = pin.log3(self._target_R.dot(placement.rotation.T))
         return err
 
     def as_dict(self) -> dict[str, object]:
