@@ -16,8 +16,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-README_START = "<!-- robots:start (written by `qpreach robots --readme README.md`) -->"
-README_END = "<!-- robots:end -->"
+#: the README section this command rewrites (``--readme``), see :mod:`qpreach.readme`
+README_SECTION = "robots"
 OFFSET = 0.05  # m, distance of the step target from the end effector
 DT = 0.01  # s
 
@@ -63,9 +63,9 @@ def run(args: argparse.Namespace) -> int:
         )
         print(f"wrote {args.json}")
     if args.readme:
-        from .reproduce import rewrite_readme
+        from qpreach.readme import rewrite_section
 
-        rewrite_readme(Path(args.readme), table, README_START, README_END)
+        rewrite_section(Path(args.readme), README_SECTION, "robots", table)
         print(f"rewrote the robot table of {args.readme}")
     return 0
 

@@ -19,10 +19,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-README_START = "<!-- study:start (written by `qpreach study tasks/study_shelf.toml --out docs/study --readme README.md`) -->"
-README_END = "<!-- study:end -->"
-BENCH_START = "<!-- study-bench:start (written by `qpreach study tasks/study_shelf.toml --out docs/study --bench --readme README.md`) -->"
-BENCH_END = "<!-- study-bench:end -->"
+#: the README sections this command rewrites (``--readme``; with ``--bench``), see :mod:`qpreach.readme`:
+#: name and the command line their markers quote
+README_SECTION = ("study", "study tasks/study_shelf.toml --out docs/study")
+BENCH_SECTION = ("study-bench", "study tasks/study_shelf.toml --out docs/study --bench")
 #: worker counts timed by --bench (0: serial in this process, no Dask)
 BENCH_WORKERS = (0, 1, 2)
 
@@ -82,11 +82,9 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     if args.readme is not None:
-        from .reproduce import rewrite_readme
+        from qpreach.readme import rewrite_section
 
-        rewrite_readme(
-            args.readme, _markdown(spec, result, args.out, args.readme.parent), README_START, README_END
-        )
+        rewrite_section(args.readme, *README_SECTION, _markdown(spec, result, args.out, args.readme.parent))
     return 0
 
 
@@ -151,9 +149,9 @@ def _bench(spec: Any, args: argparse.Namespace) -> int:
     text = json.dumps({"machine": machine, "runs": runs}, indent=1) + "\n"
     atomic_write_text(args.out / "bench.json", text, StudyError)
     if args.readme is not None:
-        from .reproduce import rewrite_readme
+        from qpreach.readme import rewrite_section
 
-        rewrite_readme(args.readme, _bench_markdown(spec, runs, machine), BENCH_START, BENCH_END)
+        rewrite_section(args.readme, *BENCH_SECTION, _bench_markdown(spec, runs, machine))
     return 0
 
 

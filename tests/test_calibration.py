@@ -79,7 +79,7 @@ def test_robot_tuning_still_bends_a_reach_from_the_workspace_boundary(name, elbo
     li = {}
     for label, flt in (("none", None), ("robot", robot_filter(robot, pose_task(robot)))):
         task = pose_task(robot)
-        ik = qr.IK(robot, task, filter=flt, posture=qr.PostureTask(robot.q_rest, gain=0.02))
+        ik = qr.IK(robot, task, filter=flt, posture=qr.PostureTask(robot.q_rest, gain=2.0))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", qr.ReachWarning)
             motion = track(ik, start, [reach("A", target, duration=1.0)], rate=100.0, feedback_gain=10.0)

@@ -62,7 +62,7 @@ TOL = 1e-6  # rad
 @pytest.fixture(scope="module")
 def robots() -> dict[str, qr.Robot]:
     """The peers move mimic joints independently (MuJoCo's mimic equality is no mink task): so does qpreach here."""
-    return {name: qr.load_robot(name, mimic=False) for name in ROBOTS}
+    return {name: qr.load_robot(name, mimic=False) for name in (*ROBOTS, "ur5")}
 
 
 def spec(robot: qr.Robot, q_ref: np.ndarray, posture_gain: float) -> peers.StepSpec:

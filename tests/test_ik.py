@@ -11,6 +11,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import qpreach as qr
+from qpreach.exceptions import RobotLoadWarning
 
 ROBOTS = ("panda", "gepetto_human")
 
@@ -284,7 +285,8 @@ def test_missing_velocity_limits_get_the_documented_default(tmp_path):
     """velocity="0" (j1) and a continuous joint with no limit element (j2) both get the default."""
     path = tmp_path / "two.urdf"
     path.write_text(URDF_NO_VELOCITY)
-    robot = qr.load_robot(path)
+    with pytest.warns(RobotLoadWarning, match="massless links"):  # the links have no inertial element
+        robot = qr.load_robot(path)
     np.testing.assert_array_equal(robot.velocity_limit, [qr.robot.DEFAULT_REVOLUTE_VELOCITY] * 2)
     q = np.array([0.3, np.cos(0.5), np.sin(0.5)])  # continuous joint: (cos θ, sin θ)
     task = qr.FrameTask("tip")

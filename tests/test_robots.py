@@ -80,7 +80,7 @@ def test_inertia_metric_includes_the_base():
     pose = frame_pose(robot, q, robot.end_effector)
     task.set_target(pin.SE3(pose.rotation, pose.translation + np.array([0.003, -0.002, 0.004])))
     step = qr.IK(robot, task, metric="inertia").step(q, 100.0)  # dt large: no velocity bound active
-    J, e = reference_rows(robot, q, [task])
+    J, e = reference_rows(robot, q, [task], 100.0)
     W = reference_metric(robot, q, "inertia")
     Wi = np.linalg.inv(W)
     expected = Wi @ J.T @ np.linalg.solve(J @ Wi @ J.T, e)

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 
-from qpreach.apps.robots import README_END, README_START
 from qpreach.cli import main
+from qpreach.readme import markers
 from qpreach.robot import example_robot_data_dir
+
+README_START, README_END = markers("robots", "robots")
 
 ERD = example_robot_data_dir() / "example-robot-data" / "robots"
 

@@ -348,7 +348,9 @@ def test_figures_summary_and_readme(folder, serial, capsys):
     missed = sum(not r["reached"] for r in rows)
     assert (f"Not reached: {missed} of 8;" in summary) if missed else ("Every target reached." in summary)
     readme = folder / "README.md"
-    from qpreach.apps.study import README_END, README_START
+    from qpreach.readme import markers
+
+    README_START, README_END = markers("study", "study tasks/study_shelf.toml --out docs/study")
 
     readme.write_text(f"# x\n\n{README_START}\nOLD SECTION\n{README_END}\n\nafter\n")
     argv = ["study", str(write_spec(folder)), "--out", str(out), "--workers", "0", "--no-progress"]
@@ -396,7 +398,9 @@ def test_joint_limit_margin_and_weighted_path_length():
 def test_bench_times_serial_one_and_two_workers(folder, capsys):
     import json
 
-    from qpreach.apps.study import BENCH_END, BENCH_START
+    from qpreach.readme import markers
+
+    BENCH_START, BENCH_END = markers("study-bench", "study tasks/study_shelf.toml --out docs/study --bench")
 
     readme = folder / "BENCH.md"
     readme.write_text(f"{BENCH_START}\n{BENCH_END}\n")
