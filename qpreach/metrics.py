@@ -20,6 +20,17 @@ Definitions (paper sections II.D, III.A, IV.B):
 - Joint-space cost: ``Σ_k √(Δq_kᵀ W_k Δq_k)``, the length of the joint path in the metric ``W`` (the paper's
   inertia metric of eq. 6 when ``W = M(q)``).
 
+Smoothness (section "smoothness" below; none of them is in the paper, they measure how human-like a speed
+profile is):
+
+- Dimensionless jerk (Hogan & Sternad 2009): ``√(½ ∫|d³x/dt³|² dt · T⁵ / L²)``, T the duration, L the path
+  length; √360 ≈ 18.97 for minimum jerk, whatever the distance and duration.
+- SPARC, the spectral arc length of the speed profile (Balasubramanian et al. 2015): ``−∫₀^ω_c
+  √((1/ω_c)² + (dV̂/dω)²) dω``, V̂ the magnitude spectrum of the speed normalised by its value at 0 Hz; about
+  −1.40 for minimum jerk, more negative for less smooth movements.
+- Largest speed change: the largest change of the speed between consecutive 10 ms intervals, as a fraction
+  of the peak speed (a jolt shows as a large fraction; minimum jerk gives ``(10/√3)/1.875 · Δ/T``).
+
 Every function takes plain arrays (SI units) and raises :class:`~qpreach.exceptions.InvalidParameterError` on
 input it cannot measure (wrong shape, NaN, fewer than 2 samples, zero chord, decreasing time).
 """
@@ -32,6 +43,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 from scipy.integrate import trapezoid
+from scipy.interpolate import make_interp_spline
 
 from .exceptions import InvalidParameterError
 from .poses import check_rotations
@@ -40,17 +52,20 @@ from .timelaw import minimum_jerk
 
 __all__ = [
     "chord_length",
+    "dimensionless_jerk",
     "geodesic_deviation",
     "hand_path_ratio",
     "joint_path_length",
     "linearity_index",
     "max_geodesic_distance",
+    "max_speed_change",
     "minimum_jerk",
     "movement_metrics",
     "path_length",
     "progress_along_chord",
     "progress_along_geodesic",
     "rotation_distance",
+    "sparc",
     "speed_peak_ratio",
     "speed_profile",
     "time_profile_error",
@@ -310,6 +325,137 @@ def speed_peak_ratio(times: ArrayLike, points: ArrayLike) -> float:
     return float(speed_profile(t, arr).max() / mean)
 
 
+# --- smoothness ------------------------------------------------------------------------------------------------
+
+#: SPARC parameters of Balasubramanian et al. (2015), section "Methods": the largest cut-off frequency (Hz),
+#: the amplitude threshold of the normalised spectrum below which the arc is not counted, and the zero padding
+#: (the FFT has ``2^(⌈log₂ N⌉ + padding)`` points for N samples).
+SPARC_CUTOFF = 10.0
+SPARC_THRESHOLD = 0.05
+SPARC_PADDING = 4
+#: Interval (s) of :func:`max_speed_change` in :func:`movement_metrics`.
+SPEED_CHANGE_INTERVAL = 0.01
+#: Fewest samples a smoothness measure needs (a quintic spline through them).
+MIN_SMOOTHNESS_SAMPLES = 6
+
+
+def _interpolant(t: np.ndarray, arr: np.ndarray) -> Any:
+    """The quintic spline through the samples (not-a-knot ends, scipy's ``make_interp_spline``).
+
+    Exact for polynomials of degree ≤ 5 (minimum jerk is one), so its third derivative is the jerk of a
+    minimum-jerk movement at any sampling rate; central differences bias the jerk of 5–8 Hz content low (their
+    gain is ``(sin ωΔ / ωΔ)³``) and their one-sided end formulas are first order.
+    """
+    if len(t) < MIN_SMOOTHNESS_SAMPLES:
+        raise InvalidParameterError(
+            f"a smoothness measure needs at least {MIN_SMOOTHNESS_SAMPLES} samples, got {len(t)}"
+        )
+    return make_interp_spline(t, arr, k=5)
+
+
+def dimensionless_jerk(times: ArrayLike, points: ArrayLike) -> float:
+    """Dimensionless jerk ``√(½ ∫|d³x/dt³|² dt · T⁵ / L²)`` of a path (Hogan & Sternad 2009, eq. 5 with ½).
+
+    ``T = t_N − t₀`` (s), ``L`` the path length (m, polyline through the samples). Minimum jerk gives
+    ``√(½ · 720) = √360 ≈ 18.97`` for any distance and duration; larger is less smooth. The jerk is the third
+    derivative of the quintic spline through the samples, squared and integrated exactly (Gauss–Legendre, 3
+    points per knot interval: the square of a piecewise quadratic). Give filtered data: noise adds jerk.
+    """
+    arr = _points(points)
+    t = _times(times, arr.shape[0])
+    length = float(np.linalg.norm(np.diff(arr, axis=0), axis=1).sum())
+    if length == 0.0:
+        raise InvalidParameterError("the path does not move: dimensionless jerk undefined")
+    jerk = _interpolant(t, arr).derivative(3)
+    knots = np.unique(jerk.t)
+    nodes, weights = np.polynomial.legendre.leggauss(3)
+    middle, half = 0.5 * (knots[1:] + knots[:-1]), 0.5 * np.diff(knots)
+    samples = jerk((middle[:, None] + half[:, None] * nodes).ravel())
+    squared = float(((half[:, None] * weights).ravel() * np.einsum("ki,ki->k", samples, samples)).sum())
+    duration = float(t[-1] - t[0])
+    return float(np.sqrt(0.5 * squared * duration**5 / length**2))
+
+
+def sparc(
+    times: ArrayLike,
+    speed: ArrayLike,
+    cutoff: float = SPARC_CUTOFF,
+    threshold: float = SPARC_THRESHOLD,
+    padding: int = SPARC_PADDING,
+) -> float:
+    """Spectral arc length (SPARC) of a speed profile (Balasubramanian, Melendez-Calderon, Roby-Brami & Burdet
+    2015, eqs. 2–3).
+
+    ``SPARC = −∫₀^ω_c √((1/ω_c)² + (dV̂/dω)²) dω`` with ``V̂(ω) = |V(ω)| / |V(0)|`` the magnitude spectrum of the
+    speed normalised at 0 Hz and ``ω_c = min(cutoff, min{ω : V̂(r) < threshold ∀ r > ω})``: the arc runs up to the
+    last frequency below ``cutoff`` (Hz) where the spectrum is still at or above ``threshold``. The spectrum is
+    the FFT of the speed zero-padded to ``2^(⌈log₂ N⌉ + padding)`` points; the arc is the polyline through its
+    samples with the frequency axis divided by ``ω_c``. Dimensionless, ≤ −1 (−1: a single frequency line);
+    minimum jerk gives about −1.40 and a jerkier profile a more negative value.
+
+    Args:
+        times: (N,) increasing sample times (s). Uneven samples are first resampled linearly at their mean step.
+        speed: (N,) speed (any unit: the spectrum is normalised), e.g. :func:`speed_profile`.
+        cutoff: largest cut-off frequency ω_c,max (Hz), 10 Hz in the paper for reaching.
+        threshold: amplitude threshold V̄ of the normalised spectrum, 0.05 in the paper.
+        padding: extra powers of two of zero padding, 4 in the paper.
+    """
+    v = np.asarray(speed, dtype=float)
+    if v.ndim != 1 or v.size < 2 or not np.all(np.isfinite(v)):
+        raise InvalidParameterError(
+            f"speed must be a finite 1-D array of at least 2 samples, got shape {v.shape}"
+        )
+    t = _times(times, v.size)
+    for name, value in (("cutoff", cutoff), ("threshold", threshold)):
+        if not (np.isfinite(value) and value > 0):
+            raise InvalidParameterError(f"SPARC {name} must be finite and > 0, got {value!r}")
+    if not isinstance(padding, int | np.integer) or padding < 0:
+        raise InvalidParameterError(f"SPARC padding must be an integer ≥ 0, got {padding!r}")
+    step = float(t[-1] - t[0]) / (v.size - 1)
+    if np.ptp(np.diff(t)) > 1e-6 * step:
+        uniform = t[0] + step * np.arange(v.size)
+        v, t = np.interp(uniform, t, v), uniform
+    count = int(2 ** (int(np.ceil(np.log2(v.size))) + int(padding)))
+    magnitude = np.abs(np.fft.rfft(v, count))
+    if magnitude[0] <= 0.0:
+        raise InvalidParameterError("the speed profile is zero everywhere: SPARC undefined")
+    magnitude /= magnitude[0]
+    frequency = np.fft.rfftfreq(count, step)
+    inside = np.flatnonzero((frequency <= cutoff) & (magnitude >= threshold))
+    last = int(inside[-1]) + 1
+    f, m = frequency[:last] / frequency[last - 1], magnitude[:last]
+    return float(-np.hypot(np.diff(f), np.diff(m)).sum())
+
+
+def max_speed_change(times: ArrayLike, points: ArrayLike, interval: float = SPEED_CHANGE_INTERVAL) -> float:
+    """Largest change of speed between consecutive intervals of ``interval`` s, as a fraction of the peak speed.
+
+    The path is sampled every ``interval`` from its first sample (on the samples themselves when they are that
+    far apart; else on the quintic spline through them), the speed of each interval is its chord over
+    ``interval`` and the result is ``max_k |v_{k+1} − v_k| / max_k v_k``. A jolt (the speed jumping within one
+    interval) shows as a large fraction; minimum jerk over ``T`` gives ``(10/√3)/1.875 · interval/T`` to first
+    order (``3.1 %`` for 10 ms over 1 s).
+    """
+    arr = _points(points)
+    t = _times(times, arr.shape[0])
+    step = float(interval)
+    if not (np.isfinite(step) and step > 0):
+        raise InvalidParameterError(f"interval must be finite and > 0 s, got {interval!r}")
+    count = int(np.floor((t[-1] - t[0]) / step * (1 + 1e-9))) + 1
+    if count < 3:
+        raise InvalidParameterError(f"the movement lasts less than two intervals of {step:g} s")
+    grid = t[0] + step * np.arange(count)
+    if count == len(t) and np.allclose(grid, t, rtol=0.0, atol=1e-9 * step):
+        sampled = arr
+    else:
+        sampled = _interpolant(t, arr)(grid)
+    speeds = np.linalg.norm(np.diff(sampled, axis=0), axis=1) / step
+    peak = float(speeds.max())
+    if peak == 0.0:
+        raise InvalidParameterError("the path does not move: speed change undefined")
+    return float(np.abs(np.diff(speeds)).max() / peak)
+
+
 # --- joint space ---------------------------------------------------------------------------------------------
 
 
@@ -371,8 +517,11 @@ def movement_metrics(
 
     Keys: ``duration`` (s), ``path_length``, ``chord_length`` (m), ``linearity_index``, ``hand_path_ratio``
     (%), ``peak_speed``, ``mean_speed`` (m/s), ``speed_peak_ratio``, ``time_profile_error`` (along the chord),
-    ``rotation_angle`` (rad, first to last), ``dr_max``, ``rotation_time_profile_error``. Path-shape metrics are
-    ``None`` when the chord is shorter than :data:`MIN_CHORD` (a pure rotation), rotation metrics without
+    ``dimensionless_jerk``, ``sparc`` (of the speed profile), ``max_speed_change`` (fraction of the peak, over
+    :data:`SPEED_CHANGE_INTERVAL`), ``rotation_angle`` (rad, first to last), ``dr_max``,
+    ``rotation_time_profile_error``. Path-shape and smoothness metrics are ``None`` when the chord is shorter
+    than :data:`MIN_CHORD` (a pure rotation), smoothness metrics also with fewer than
+    :data:`MIN_SMOOTHNESS_SAMPLES` samples or shorter than two speed-change intervals, rotation metrics without
     ``rotations``, and the rotation time profile when the rotation is smaller than :data:`MIN_ANGLE`.
     """
     arr = _points(points)
@@ -390,6 +539,9 @@ def movement_metrics(
         "mean_speed": length / duration,
         "speed_peak_ratio": None,
         "time_profile_error": None,
+        "dimensionless_jerk": None,
+        "sparc": None,
+        "max_speed_change": None,
         "rotation_angle": None,
         "dr_max": None,
         "rotation_time_profile_error": None,
@@ -403,6 +555,12 @@ def movement_metrics(
             speed_peak_ratio=float(speeds.max() / (length / duration)),
             time_profile_error=time_profile_error(t, progress_along_chord(arr)),
         )
+        if len(t) >= MIN_SMOOTHNESS_SAMPLES and duration >= 2.0 * SPEED_CHANGE_INTERVAL:
+            result.update(
+                dimensionless_jerk=dimensionless_jerk(t, arr),
+                sparc=sparc(t, speeds),
+                max_speed_change=max_speed_change(t, arr),
+            )
     if rotations is not None:
         rot = _rotations(rotations)
         if len(rot) != len(arr):

@@ -199,6 +199,116 @@ def test_minimum_jerk_is_the_time_law():
     assert qm.minimum_jerk is qpreach.timelaw.minimum_jerk
 
 
+# --- smoothness -------------------------------------------------------------------------------------------------
+
+
+def minimum_jerk_path(rate: float, duration: float, start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A minimum-jerk reach of 0.35 m sampled at about ``rate`` Hz (both ends sampled), from time ``start``."""
+    t = start + np.linspace(0.0, duration, round(rate * duration) + 1)
+    s = qpreach.timelaw.minimum_jerk((t - start) / duration)
+    return t, np.array([0.2, 0.1, 0.7]) + np.asarray(s)[:, None] * np.array([0.3, -0.15, 0.1])
+
+
+def two_submovements(rate: float = 100.0) -> tuple[np.ndarray, np.ndarray]:
+    """Two minimum-jerk sub-movements of 0.7 s overlapping by 0.2 s (speed with two peaks)."""
+    t = np.arange(round(rate * 1.2) + 1) / rate
+    first = qpreach.timelaw.minimum_jerk(t / 0.7)
+    second = qpreach.timelaw.minimum_jerk((t - 0.5) / 0.7)
+    return t, np.c_[0.2 * first + 0.2 * second, 0.1 * first - 0.1 * second, np.zeros_like(t)]
+
+
+def continuous_minimum_jerk_sparc() -> float:
+    """SPARC of the continuous minimum-jerk speed 30τ²(1 − τ)² (T = 1 s): its Fourier transform by quadrature,
+    the cut-off where it falls to 0.05, the arc length of the normalised spectrum (independent of qpreach)."""
+    from scipy.integrate import quad
+    from scipy.optimize import brentq
+
+    def spectrum(f: float) -> float:
+        parts = [
+            quad(lambda x, w=w: 30 * x**2 * (1 - x) ** 2 * w(2 * np.pi * f * x), 0, 1, limit=200)[0]
+            for w in (np.cos, np.sin)
+        ]
+        return float(np.hypot(*parts))
+
+    grid = np.linspace(0.0, 10.0, 501)
+    values = np.array([spectrum(f) for f in grid])
+    last = np.flatnonzero(values >= 0.05)[-1]
+    cutoff = brentq(lambda f: spectrum(f) - 0.05, grid[last], grid[last + 1])
+    f = np.linspace(0.0, cutoff, 401)
+    return float(-np.hypot(np.diff(f) / cutoff, np.diff([spectrum(x) for x in f])).sum())
+
+
+@pytest.mark.parametrize("rate", [20.0, 85.0, 100.0, 1000.0])
+@pytest.mark.parametrize("duration", [0.5, 1.3])
+def test_dimensionless_jerk_of_minimum_jerk_is_sqrt_360(rate, duration):
+    # ½ ∫ (L s‴)² dt · T⁵ / L² = ½ ∫₀¹ (60 − 360τ + 360τ²)² dτ = ½ · 720, at any rate, distance and duration
+    t, points = minimum_jerk_path(rate, duration, start=2.0)
+    assert qm.dimensionless_jerk(t, points) == pytest.approx(np.sqrt(360.0), rel=1e-6)
+
+
+def test_dimensionless_jerk_of_a_sinusoid():
+    # x = a sin(ωt) over n half periods: ∫ x‴² dt = a² ω⁶ T / 2, L = 2 a n, T = n π / ω
+    a, omega, n = 0.05, 2 * np.pi * 2.0, 3
+    duration = n * np.pi / omega
+    t = np.linspace(0.0, duration, 301)
+    points = np.c_[a * np.sin(omega * t), np.zeros_like(t), np.zeros_like(t)]
+    expected = np.sqrt(0.5 * (a**2 * omega**6 * duration / 2) * duration**5 / (2 * a * n) ** 2)
+    assert qm.dimensionless_jerk(t, points) == pytest.approx(expected, rel=1e-4)
+
+
+def test_sparc_of_minimum_jerk():
+    expected = continuous_minimum_jerk_sparc()  # −1.408
+    assert expected == pytest.approx(-1.408, abs=1e-3)
+    values = []
+    for rate in (50.0, 100.0, 1000.0):
+        t, points = minimum_jerk_path(rate, 1.0)
+        values.append(qm.sparc(t, qm.speed_profile(t, points)))
+    # the arc ends at the last spectral sample above the threshold, within one frequency step (≤ 1/(16 T) Hz)
+    # of the continuous cut-off: about −1.40 at every rate
+    np.testing.assert_allclose(values, expected, atol=0.01)
+    assert np.ptp(values) < 0.005
+    # duration and units do not matter (the spectrum is normalised, its frequency axis scales with 1/T)
+    t, points = minimum_jerk_path(100.0, 2.0)
+    assert qm.sparc(t, 7.0 * qm.speed_profile(t, points)) == pytest.approx(values[1], abs=0.005)
+
+
+def test_sparc_parameters_are_those_of_the_paper():
+    assert (qm.SPARC_CUTOFF, qm.SPARC_THRESHOLD, qm.SPARC_PADDING) == (10.0, 0.05, 4)
+    t, points = minimum_jerk_path(100.0, 1.0)
+    speed = qm.speed_profile(t, points)
+    # a lower amplitude threshold takes in the first side lobe of the spectrum: a longer arc
+    assert qm.sparc(t, speed, threshold=0.01) < qm.sparc(t, speed) - 0.05
+    # uneven samples are resampled: the same value on a jittered time base
+    jitter = t + np.r_[0.0, 1e-4 * np.sin(np.arange(1, len(t) - 1)), 0.0]
+    assert qm.sparc(jitter, speed) == pytest.approx(qm.sparc(t, speed), abs=1e-3)
+
+
+def test_two_overlapping_submovements_are_less_smooth():
+    t, points = two_submovements()
+    tm, smooth = minimum_jerk_path(100.0, 1.2)
+    assert qm.dimensionless_jerk(t, points) > 2 * qm.dimensionless_jerk(tm, smooth)
+    assert qm.sparc(t, qm.speed_profile(t, points)) < qm.sparc(tm, qm.speed_profile(tm, smooth)) - 0.3
+
+
+@pytest.mark.parametrize("duration", [0.8, 1.0, 1.5])
+def test_max_speed_change_of_minimum_jerk(duration):
+    # largest speed change per interval Δ: peak acceleration (10/√3) L/T² · Δ over the peak speed 1.875 L/T
+    t, points = minimum_jerk_path(100.0, duration)
+    expected = (10 / np.sqrt(3)) / 1.875 * 0.01 / duration
+    assert qm.max_speed_change(t, points) == pytest.approx(expected, rel=2e-3)
+    # at another sampling rate the path is resampled every 10 ms: the same value
+    t, points = minimum_jerk_path(85.0, duration)
+    assert qm.max_speed_change(t, points) == pytest.approx(expected, rel=2e-3)
+
+
+def test_max_speed_change_sees_a_jolt():
+    # constant speed, then the speed doubles from one 10 ms interval to the next: a change of half the peak
+    t = np.arange(101) * 0.01
+    x = np.where(t <= 0.5, t, 0.5 + 2 * (t - 0.5))
+    points = np.c_[x, np.zeros_like(t), np.zeros_like(t)]
+    assert qm.max_speed_change(t, points) == pytest.approx(0.5, rel=1e-9)
+
+
 # --- joint space ------------------------------------------------------------------------------------------------
 
 
@@ -241,8 +351,16 @@ def test_movement_metrics_gathers_the_metrics():
     assert result["dr_max"] < 1e-12
     assert result["rotation_time_profile_error"] < 1e-9
     assert result["chord_length"] == pytest.approx(np.linalg.norm([0.3, -0.2, 0.15]))
+    assert result["dimensionless_jerk"] == pytest.approx(np.sqrt(360.0), rel=1e-6)
+    assert result["sparc"] == pytest.approx(-1.40, abs=0.01)
+    assert result["max_speed_change"] == pytest.approx((10 / np.sqrt(3)) / 1.875 * 0.01 / 0.9, rel=2e-3)
     without = qm.movement_metrics(t, points)
     assert without["dr_max"] is None and without["rotation_angle"] is None
+    # a pure rotation has no speed profile of the hand
+    still = qm.movement_metrics(t, np.zeros_like(points), rotations)
+    assert (
+        still["dimensionless_jerk"] is None and still["sparc"] is None and still["max_speed_change"] is None
+    )
 
 
 # --- bad input --------------------------------------------------------------------------------------------------
@@ -273,3 +391,21 @@ def test_bad_rotations_and_times():
         qm.speed_peak_ratio(t[::-1], points)
     with pytest.raises(InvalidParameterError, match="shape"):
         qm.time_profile_error(t[:3], t)
+
+
+def test_bad_smoothness_input():
+    t, points = minimum_jerk_samples(5)
+    with pytest.raises(InvalidParameterError, match="at least 6 samples"):
+        qm.dimensionless_jerk(t, points)
+    with pytest.raises(InvalidParameterError, match="does not move"):
+        qm.dimensionless_jerk(np.arange(8.0), np.zeros((8, 3)))
+    with pytest.raises(InvalidParameterError, match="zero everywhere"):
+        qm.sparc(np.arange(8.0), np.zeros(8))
+    with pytest.raises(InvalidParameterError, match="cutoff"):
+        qm.sparc(np.arange(8.0), np.ones(8), cutoff=0.0)
+    with pytest.raises(InvalidParameterError, match="padding"):
+        qm.sparc(np.arange(8.0), np.ones(8), padding=-1)
+    with pytest.raises(InvalidParameterError, match="two intervals"):
+        qm.max_speed_change(np.linspace(0, 0.015, 8), np.outer(np.arange(8.0), [1, 0, 0]))
+    with pytest.raises(InvalidParameterError, match="interval"):
+        qm.max_speed_change(t, points, interval=-1.0)
