@@ -156,7 +156,8 @@ def _analyze_motion(args: argparse.Namespace) -> int:
     rows = [movement_result(motion, m, frame, orientation) for m in motion.movements]
     print(f"{args.file}: simulated motion, {len(motion.t)} samples, {len(rows)} movements, frame {frame!r}")
     print(
-        f"{'movement':>20} {'dur s':>6} {'LI %':>6} {'HPR %':>6} {'pk/mean':>7} {'tp err':>6} {'dr_max':>7}  end error"
+        f"{'movement':>20} {'dur s':>6} {'LI %':>6} {'HPR %':>6} {'pk/mean':>7} {'tp err':>6} {'DLJ':>6} "
+        f"{'SPARC':>6} {'dv10ms':>6} {'dr_max':>7}  end error"
     )
 
     def fmt(value: Any, spec: str) -> str:
@@ -170,6 +171,8 @@ def _analyze_motion(args: argparse.Namespace) -> int:
             f"{r['label'] + (' (approach)' if r['approach'] else ''):>20} {r['duration']:6.2f} "
             f"{fmt(r['linearity_index'], '6.2f')} {fmt(r['hand_path_ratio'], '6.1f')} "
             f"{fmt(r['speed_peak_ratio'], '7.2f')} {fmt(r['time_profile_error'], '6.3f')} "
+            f"{fmt(r['dimensionless_jerk'], '6.1f')} {fmt(r['sparc'], '6.2f')} "
+            f"{fmt(_percent(r['max_speed_change']), '5.1f')}% "
             f"{fmt(r['dr_max'], '7.4f')}  {errors}{'' if r['reached'] else ' (not reached)'}"
         )
     if args.json:
@@ -177,6 +180,10 @@ def _analyze_motion(args: argparse.Namespace) -> int:
         atomic_write_text(args.json, json.dumps(document, indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0
+
+
+def _percent(fraction: float | None) -> float | None:
+    return None if fraction is None else 100.0 * fraction
 
 
 def _given(args: argparse.Namespace, names: dict[str, str]) -> dict[str, Any]:
@@ -220,23 +227,32 @@ def _print_report(capture: Any, analysis: Any, preset: str | None) -> None:
         f"{settings.min_duration:g} s, ≥ {settings.min_distance * 1000:g} mm, peak ≥ {settings.min_peak_speed:g} m/s"
     )
     print()
-    header = f"{'trial':>6} {'move':>5} {'start s':>8} {'dur s':>6} {'LI %':>6} {'HPR %':>6} {'pk/mean':>7} {'tp err':>6}  status"
+    header = (
+        f"{'trial':>6} {'move':>5} {'start s':>8} {'dur s':>6} {'LI %':>6} {'HPR %':>6} {'pk/mean':>7} "
+        f"{'tp err':>6} {'DLJ':>6} {'SPARC':>6} {'dv10ms':>6}  status"
+    )
+    blank = f"{'':>6} {'':>6} {'':>7} {'':>6} {'':>6} {'':>6} {'':>6}"
     print(header)
     for trial in analysis.trials:
         label = "-" if trial.trial is None else str(trial.trial)
         if not trial.movements:
-            print(f"{label:>6} {'':>5} {'':>8} {'':>6} {'':>6} {'':>6} {'':>7} {'':>6}  {trial.reach_reason}")
+            print(f"{label:>6} {'':>5} {'':>8} {'':>6} {blank}  {trial.reach_reason}")
         for m in trial.movements:
             number = f"{m.number}{'*' if m.is_reach else ''}"
             if m.metrics is not None:
                 x = m.metrics
+                smooth = [x["dimensionless_jerk"], x["sparc"], _percent(x["max_speed_change"])]
                 values = (
                     f"{x['duration']:6.2f} {x['linearity_index']:6.1f} {x['hand_path_ratio']:6.1f} "
-                    f"{x['speed_peak_ratio']:7.2f} {x['time_profile_error']:6.3f}"
+                    f"{x['speed_peak_ratio']:7.2f} {x['time_profile_error']:6.3f} "
+                    + " ".join(
+                        "     –" if v is None else f"{v:6.{d}f}"
+                        for v, d in zip(smooth, (1, 2, 1), strict=True)
+                    )
                 )
                 status = "reach" if m.is_reach else "ok"
             else:
-                values = f"{m.end_time - m.start_time:6.2f} {'':>6} {'':>6} {'':>7} {'':>6}"
+                values = f"{m.end_time - m.start_time:6.2f} {blank}"
                 status = f"rejected: {m.reason}"
             print(f"{label:>6} {number:>5} {m.start_time:8.2f} {values}  {status}")
     print("(* the reach: each trial's first outgoing movement)")
@@ -259,6 +275,9 @@ def _print_report(capture: Any, analysis: Any, preset: str | None) -> None:
         ("speed_peak_ratio", "peak / mean speed", "", ".2f"),
         ("hand_path_ratio", "hand-path ratio", "%", ".1f"),
         ("time_profile_error", "time-profile error", "", ".3f"),
+        ("dimensionless_jerk", "dimensionless jerk", "", ".0f"),
+        ("sparc", "SPARC", "", ".2f"),
+        ("max_speed_change", "10 ms speed change", "of peak", ".3f"),
     ):
         d = summary[key]
         if d["median"] is None:

@@ -211,19 +211,25 @@ def table_rows(report: dict[str, Any]) -> list[list[str]]:
         for m in studied(entry):
             captured, simulated = _paper_columns(entry["name"], paper)
             rows.append([entry["name"], m["label"], _fmt(m["linearity_index"]), _fmt(m["dr_max"], 3),
-                         _fmt(m["final_position_error"], 3, 1e3), _fmt(m["final_orientation_error"], 4),
-                         captured, simulated])  # fmt: skip
+                         *_smoothness(m), _fmt(m["final_position_error"], 3, 1e3),
+                         _fmt(m["final_orientation_error"], 4), captured, simulated])  # fmt: skip
         if entry["name"] == "test2":
             u = entry["unfiltered"][0]
-            rows.append(["test2", "front, no filter", _fmt(u["linearity_index"]), "–",
+            rows.append(["test2", "front, no filter", _fmt(u["linearity_index"]), "–", *_smoothness(u),
                          _fmt(u["final_position_error"], 3, 1e3), "–", "", ""])  # fmt: skip
         for key in ("movement_3_1", "movement_3_2"):
             if key in paper:
                 p = paper[key]
                 rows.append([entry["name"], f"paper {key[-3:].replace('_', '.')}: {p['description']}", "", "", "", "",
+                             "", "", "",
                              f"LI {p['captured_linearity_index_percent']}, dr {p['captured_dr_max']}",
                              f"LI {p['simulated_linearity_index_percent']}, dr {p['simulated_dr_max']}"])  # fmt: skip
     return rows
+
+
+def _smoothness(m: dict[str, Any]) -> list[str]:
+    """Dimensionless jerk, SPARC and the largest 10 ms speed change (% of the peak) of a movement."""
+    return [_fmt(m["dimensionless_jerk"], 0), _fmt(m["sparc"], 2), _fmt(m["max_speed_change"], 1, 100.0)]
 
 
 def _paper_columns(name: str, paper: dict[str, Any]) -> tuple[str, str]:
@@ -245,6 +251,9 @@ HEADER = [
     "movement",
     "LI %",
     "dr_max",
+    "DLJ",
+    "SPARC",
+    "dv 10ms %",
     "end err mm",
     "end err rad",
     "paper captured",

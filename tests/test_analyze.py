@@ -159,3 +159,26 @@ def test_argument_errors_exit_2(capsys):
         main(["analyze", "x.csv", "--time-unit", "hours"])
     assert info.value.code == 2
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_simulated_motion_reports_smoothness(tmp_path, capsys):
+    """A reach tracked without filter follows minimum jerk: dimensionless jerk √360, SPARC about −1.40."""
+    import pinocchio as pin
+
+    import qpreach as qr
+    from qpreach.tracking import reach, track
+
+    robot = qr.load_robot("human23")
+    ik = qr.IK(robot, qr.FrameTask("right_hand"), posture=qr.PostureTask(robot.q_rest, gain=0.02))
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_rest)
+    start = data.oMf[robot.frame_id("right_hand")]
+    goal = pin.SE3(start.rotation, start.translation + np.array([0.12, 0.10, 0.04]))
+    path = track(ik, robot.q_rest, reach("r", goal, 1.0), rate=100.0).save(tmp_path / "reach.npz")
+    code, out, err = run(capsys, str(path), "--json", str(tmp_path / "reach.json"))
+    assert code == 0, err
+    assert "DLJ" in out and "SPARC" in out and "dv10ms" in out
+    (movement,) = json.loads((tmp_path / "reach.json").read_text())["movements"]
+    assert movement["dimensionless_jerk"] == pytest.approx(np.sqrt(360.0), rel=0.02)
+    assert movement["sparc"] == pytest.approx(-1.40, abs=0.02)
+    assert movement["max_speed_change"] == pytest.approx(0.0308, rel=0.05)

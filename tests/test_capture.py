@@ -449,6 +449,38 @@ def test_kinesis_reach_of_every_trial(kinesis):
     assert summary["accepted"] == 45
 
 
+def test_kinesis_smoothness_against_the_issue_numbers(kinesis):
+    """Issue 11 measured the 45 reaches (same segments) with central differences (numpy.gradient three times,
+    trapezoidal integral): dimensionless jerk 46–353, median 110, IQR 77–149. That method, written out here,
+    gives those numbers on qpreach's segments; qpreach's quintic-spline jerk is larger on every reach, because
+    central differences attenuate the 5–8 Hz content the 8 Hz low-pass keeps (gain (sin ωΔ / ωΔ)³ on the jerk)."""
+    from scipy.integrate import trapezoid
+
+    cap, preset = kinesis
+    result = analyze_capture(cap, AnalysisSettings(**preset["analysis"]))
+    central, ours = [], []
+    for trial in result.trials:
+        a, b = trial.reach.segment.start, trial.reach.segment.stop
+        t, p = trial.times[a : b + 1], trial.positions[a : b + 1]
+        jerk = np.gradient(np.gradient(np.gradient(p, t, axis=0), t, axis=0), t, axis=0)
+        length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
+        central.append(np.sqrt(0.5 * trapezoid((jerk**2).sum(1), t) * (t[-1] - t[0]) ** 5 / length**2))
+        ours.append(trial.reach.metrics["dimensionless_jerk"])
+    central, ours = np.array(central), np.array(ours)
+    np.testing.assert_allclose(
+        [central.min(), *np.percentile(central, [25, 50, 75]), central.max()],
+        [46, 77, 110, 149, 353],
+        atol=1.0,
+    )
+    assert np.all((ours > central) & (ours < 1.4 * central))
+    summary = result.summary()
+    d = summary["dimensionless_jerk"]
+    print(f"\nkinesis dimensionless jerk: median {d['median']:.0f}, IQR {d['q1']:.0f} to {d['q3']:.0f}")
+    # every captured reach is smooth in the sense of issue 11's criteria: no 10 ms speed change above 10 %
+    assert summary["max_speed_change"]["max"] < 0.10
+    assert -2.0 < summary["sparc"]["min"] and summary["sparc"]["max"] < -1.40  # less smooth than minimum jerk
+
+
 def test_kinesis_with_the_five_percent_rule_explains_each_rejection(kinesis):
     cap, preset = kinesis
     result = analyze_capture(cap, AnalysisSettings(**preset["analysis"]), fraction=0.05)

@@ -33,7 +33,16 @@ SELECTIONS = ("all", "reach")
 #: rejection codes that mark a speed bump rather than a movement (never taken as the reach)
 NOT_MOVEMENTS = frozenset({"too_short", "too_small", "not_separated"})
 #: quantities summarised by median and interquartile range
-SUMMARISED = ("linearity_index", "duration", "speed_peak_ratio", "hand_path_ratio", "time_profile_error")
+SUMMARISED = (
+    "linearity_index",
+    "duration",
+    "speed_peak_ratio",
+    "hand_path_ratio",
+    "time_profile_error",
+    "dimensionless_jerk",
+    "sparc",
+    "max_speed_change",
+)
 
 
 class AnalysisSettings(NamedTuple):
@@ -150,8 +159,8 @@ class CaptureAnalysis(NamedTuple):
             "accepted": len(accepted),
             "rejected": dict(sorted(rejected.items())),
         }
-        for key in SUMMARISED:
-            values = np.array([m.metrics[key] for m in accepted], dtype=float)
+        for key in SUMMARISED:  # a metric a movement cannot have (too few samples) is left out
+            values = np.array([m.metrics[key] for m in accepted if m.metrics[key] is not None], dtype=float)
             result[key] = _distribution(values)
         return result
 
