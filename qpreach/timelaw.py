@@ -15,6 +15,7 @@ scalar in gives a ``float`` out.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -162,3 +163,67 @@ def check_duration(duration: float, what: str = "duration") -> float:
     if not np.isfinite(value) or value <= 0.0:
         raise InvalidParameterError(f"{what} must be finite and > 0 s, got {duration!r}")
     return value
+
+
+class MinimumJerkSegment(NamedTuple):
+    """The minimum-jerk motion from a moving state to rest: ``x(0) = x₀, ẋ(0) = v₀, ẍ(0) = a₀`` to
+    ``x(T) = x₁, ẋ(T) = ẍ(T) = 0``.
+
+    Minimising ``∫₀ᵀ |d³x/dt³|² dt`` under these six boundary conditions gives, per coordinate, the quintic
+    (Flash & Hogan 1985; the same Euler–Lagrange equation ``d⁶x/dt⁶ = 0`` as the paper's eq. 2, which is the
+    case ``v₀ = a₀ = 0``)::
+
+        x(t) = x₀ + v₀ t + ½ a₀ t² + c₃ t³ + c₄ t⁴ + c₅ t⁵,   Δ = x₁ − x₀
+        c₃ = (20 Δ − 12 v₀ T − 3 a₀ T²) / (2 T³)
+        c₄ = (−30 Δ + 16 v₀ T + 3 a₀ T²) / (2 T⁴)
+        c₅ = (12 Δ − 6 v₀ T − a₀ T²) / (2 T⁵)
+
+    Times are clamped to ``[0, T]``: the segment rests at ``x₁`` afterwards. Coordinates are any vector
+    (positions in m, rotation vectors in rad); build it with :func:`minimum_jerk_segment`.
+    """
+
+    start: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    goal: np.ndarray
+    duration: float
+    coefficients: np.ndarray  # (3, ...): c₃, c₄, c₅
+
+    def at(self, t: float, order: int = 0) -> np.ndarray:
+        """``dᵏx/dtᵏ`` at time ``t`` (s) for ``order`` k in 0..3."""
+        if order not in range(4):
+            raise InvalidParameterError(f"derivative order must be 0, 1, 2 or 3, got {order!r}")
+        if t >= self.duration:
+            return self.goal.copy() if order == 0 else np.zeros_like(self.goal)
+        t = max(float(t), 0.0)
+        # all six coefficients of the quintic, lowest power first
+        c = (self.start, self.velocity, 0.5 * self.acceleration, *self.coefficients)
+        value = np.zeros_like(self.goal)
+        for power in range(order, 6):
+            factor = math.perm(power, order)  # d^k/dt^k t^p = p!/(p−k)! t^(p−k)
+            value = value + factor * c[power] * t ** (power - order)
+        return value
+
+
+def minimum_jerk_segment(
+    start: ArrayLike, velocity: ArrayLike, acceleration: ArrayLike, goal: ArrayLike, duration: float
+) -> MinimumJerkSegment:
+    """The :class:`MinimumJerkSegment` from ``(start, velocity, acceleration)`` to rest at ``goal`` in
+    ``duration`` s (arrays of one shape, finite)."""
+    T = check_duration(duration, "segment duration")
+    x0, v0, a0, x1 = (np.asarray(v, dtype=float) for v in (start, velocity, acceleration, goal))
+    if not (x0.shape == v0.shape == a0.shape == x1.shape):
+        raise InvalidParameterError(
+            f"segment boundary values need one shape, got {x0.shape}, {v0.shape}, {a0.shape}, {x1.shape}"
+        )
+    if not all(np.all(np.isfinite(v)) for v in (x0, v0, a0, x1)):
+        raise InvalidParameterError("segment boundary values must be finite")
+    d = x1 - x0
+    coefficients = np.stack(
+        [
+            (20.0 * d - 12.0 * v0 * T - 3.0 * a0 * T**2) / (2.0 * T**3),
+            (-30.0 * d + 16.0 * v0 * T + 3.0 * a0 * T**2) / (2.0 * T**4),
+            (12.0 * d - 6.0 * v0 * T - a0 * T**2) / (2.0 * T**5),
+        ]
+    )
+    return MinimumJerkSegment(x0, v0, a0, x1, T, coefficients)

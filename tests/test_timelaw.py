@@ -8,6 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.polynomial import Polynomial
 
+from qpreach import timelaw
 from qpreach.exceptions import InvalidParameterError, UnknownNameError
 from qpreach.timelaw import (
     TIME_LAWS,
@@ -126,3 +127,55 @@ def test_nan_time_is_rejected():
 def test_derivative_order_out_of_range():
     with pytest.raises(InvalidParameterError):
         get_time_law("minimum_jerk").derivative(0.5, 4)
+
+
+# --- minimum-jerk segments from a moving state ------------------------------------------------------------------
+
+
+def test_segment_meets_its_six_boundary_conditions():
+    x0, v0, a0, x1 = np.array([0.1, -0.2]), np.array([0.5, 0.3]), np.array([-2.0, 4.0]), np.array([0.4, 0.2])
+    seg = timelaw.minimum_jerk_segment(x0, v0, a0, x1, 0.7)
+    for value, expected in ((seg.at(0.0), x0), (seg.at(0.0, 1), v0), (seg.at(0.0, 2), a0)):
+        np.testing.assert_allclose(value, expected, atol=1e-12)
+    for order, expected in ((0, x1), (1, 0 * x1), (2, 0 * x1)):
+        np.testing.assert_allclose(seg.at(0.7 - 1e-12, order), expected, atol=1e-9)
+        np.testing.assert_allclose(seg.at(0.9, order), expected, atol=0)  # at rest after T
+    # derivatives agree with central differences of the position
+    h, t = 1e-6, 0.31
+    for order in (1, 2, 3):
+        numeric = (seg.at(t + h, order - 1) - seg.at(t - h, order - 1)) / (2 * h)
+        np.testing.assert_allclose(seg.at(t, order), numeric, rtol=1e-6, atol=1e-6)
+
+
+def test_segment_from_rest_is_the_minimum_jerk_law():
+    seg = timelaw.minimum_jerk_segment([0.2], [0.0], [0.0], [0.9], 1.3)
+    for t in np.linspace(0.0, 1.3, 14):
+        assert seg.at(t)[0] == pytest.approx(0.2 + 0.7 * timelaw.minimum_jerk(t / 1.3), abs=1e-12)
+
+
+def test_segment_has_the_least_jerk_of_its_boundary_conditions():
+    """Adding c·t³(T − t)³ keeps all six boundary values; the jerk integral grows for any c ≠ 0 (exact
+    polynomial integrals with numpy)."""
+    T = 0.8
+    seg = timelaw.minimum_jerk_segment(0.0, 0.6, -3.0, 0.25, T)
+    coef = [0.0, 0.6, -1.5, *np.asarray(seg.coefficients, dtype=float).ravel()]
+    base = Polynomial(coef)
+    bump = Polynomial([0, 0, 0, 1]) * Polynomial([T, -1]) ** 3
+
+    def cost(c: float) -> float:
+        jerk = (base + c * bump).deriv(3)
+        return float((jerk**2).integ()(T))
+
+    assert all(cost(c) > cost(0.0) for c in (-10.0, -0.1, 0.1, 10.0))
+    assert (cost(1e-4) - cost(-1e-4)) / 2e-4 == pytest.approx(0.0, abs=1e-6 * cost(0.0))
+
+
+def test_bad_segments():
+    with pytest.raises(InvalidParameterError, match="one shape"):
+        timelaw.minimum_jerk_segment([0.0, 0.0], [0.0], [0.0], [1.0], 1.0)
+    with pytest.raises(InvalidParameterError, match="duration"):
+        timelaw.minimum_jerk_segment(0.0, 0.0, 0.0, 1.0, 0.0)
+    with pytest.raises(InvalidParameterError, match="finite"):
+        timelaw.minimum_jerk_segment(0.0, np.nan, 0.0, 1.0, 1.0)
+    with pytest.raises(InvalidParameterError, match="order"):
+        timelaw.minimum_jerk_segment(0.0, 0.0, 0.0, 1.0, 1.0).at(0.5, 4)
