@@ -36,11 +36,20 @@ def _smooth(x: np.ndarray) -> np.ndarray:
     return 1.0 - x * x * (3.0 - 2.0 * x)
 
 
+def _quartic(x: np.ndarray) -> np.ndarray:
+    """α²/λ² = (1 − x)⁴: α² and its first three derivatives vanish at the threshold, so the closed-loop gain
+    ``g = σ²/(σ² + α²)`` of a direction leaves 1 smoothly; it falls to ½ about ``√(ε/λ)·ε`` below ε (against
+    ``ε³/(2λ²)`` for the quadratic profile), so that a hand entering or leaving the filtered region at speed
+    slows down or speeds up over several steps rather than in one."""
+    return (1.0 - x) ** 4
+
+
 #: profile name -> α²/λ_max² as a function of x = σ/ε ∈ [0, 1); each is 1 at x = 0 and 0 at x = 1.
 PROFILES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "quadratic": _quadratic,
     "linear": _linear,
     "smooth": _smooth,
+    "quartic": _quartic,
 }
 
 
