@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike
 
 from .exceptions import InvalidParameterError, InvalidTargetError
 from .poses import as_se3
-from .timelaw import TimeLaw, check_duration, get_time_law
+from .timelaw import TimeLaw, check_duration, get_time_law, minimum_jerk_segment
 
 #: Below this distance to π (rad) a rotation is a half turn: two geodesics, ``axis_hint`` may pick one.
 HALF_TURN_TOLERANCE = 1e-6
@@ -156,6 +156,67 @@ class PoseReference:
         return (
             f"PoseReference(distance={self.distance:.4g} m, angle={self.angle:.4g} rad, "
             f"duration={self.duration:.4g} s, time_law={self.time_law.name!r})"
+        )
+
+
+class RetimedReference:
+    """The rest of a reach re-planned from the hand's moving state: minimum jerk to rest at the goal.
+
+    From ``start`` (pose at ``start_time``) with world-frame linear and angular velocity ``velocity`` (6,) and
+    acceleration ``acceleration`` (6,), to ``goal`` at ``start_time + duration`` with zero velocity and
+    acceleration, each coordinate on a :class:`~qpreach.timelaw.MinimumJerkSegment`:
+
+    - position: ``p(t)`` the segment from ``p₀`` (with ``v₀``, ``a₀``) to ``p_f``;
+    - orientation: ``R(t) = exp3(r(t)) R₀``, ``r`` the segment from 0 (with ``ω₀``, ``ω̇₀``) to
+      ``log3(R_f R₀ᵀ)``. At ``r = 0`` the world angular velocity of ``R`` is ``ṙ`` and its acceleration ``r̈``
+      (``dexp(r) = I + ½[r]× + …``), so the hand-over is C² in orientation as in position; when ``ω₀`` and
+      ``ω̇₀`` lie on the remaining rotation axis, ``R(t)`` stays on the SO(3) geodesic to the goal.
+
+    When ``duration`` is the time left of the original reach, this is the original minimum-jerk reference plus
+    the minimum-jerk sub-movement that removes the hand's lag (Flash & Henis 1991, superposition): the two
+    quintics meet the same six boundary conditions. ``pose(t)`` takes the same (absolute) times as
+    :meth:`PoseReference.pose`.
+    """
+
+    def __init__(
+        self,
+        start: pin.SE3,
+        velocity: ArrayLike,
+        acceleration: ArrayLike,
+        goal: pin.SE3,
+        start_time: float,
+        duration: float,
+    ) -> None:
+        self.start = check_pose(start, "hand-over start pose")
+        self.goal = check_pose(goal, "hand-over goal pose")
+        v, a = (np.asarray(x, dtype=float) for x in (velocity, acceleration))
+        if v.shape != (6,) or a.shape != (6,) or not (np.all(np.isfinite(v)) and np.all(np.isfinite(a))):
+            raise InvalidParameterError("hand-over velocity and acceleration must be finite 6-vectors (v, ω)")
+        self.start_time = _finite_time(start_time)
+        self.duration = check_duration(duration, "hand-over duration")
+        remaining = np.array(pin.log3(self.goal.rotation @ self.start.rotation.T))
+        self._position = minimum_jerk_segment(
+            self.start.translation, v[:3], a[:3], self.goal.translation, self.duration
+        )
+        self._rotation = minimum_jerk_segment(np.zeros(3), v[3:], a[3:], remaining, self.duration)
+
+    def pose(self, t: float) -> pin.SE3:
+        """Reference pose at time ``t`` (s, the clock of the reach); the goal (exactly) from the end on."""
+        tau = _finite_time(t) - self.start_time
+        if tau >= self.duration:
+            return self.goal.copy()
+        rotation = pin.exp3(self._rotation.at(tau)) @ self.start.rotation
+        return pin.SE3(rotation, self._position.at(tau))
+
+    def velocity(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Linear (m/s) velocity and the rotation-vector rate ``ṙ`` (rad/s, the angular velocity at the start)."""
+        tau = _finite_time(t) - self.start_time
+        return self._position.at(tau, 1), self._rotation.at(tau, 1)
+
+    def __repr__(self) -> str:
+        return (
+            f"RetimedReference(from t = {self.start_time:.4g} s, duration={self.duration:.4g} s, "
+            f"distance={np.linalg.norm(self.goal.translation - self.start.translation):.4g} m)"
         )
 
 
