@@ -27,6 +27,7 @@ from .ik import IK
 from .motion import Motion, Movement
 from .poses import frame_pose
 from .reference import pose_distance, reach_duration
+from .release import Release
 from .robot import Robot, load_robot
 from .tasks import FrameTask, PostureTask
 from .tracking import Reach, track
@@ -48,6 +49,31 @@ __all__ = [
 ]
 
 TASK_KINDS = ("position", "orientation", "pose")
+#: how the null-space posture pull follows a reach: at its full gain throughout (the paper's P z), or scaled by
+#: the reach's progress s(τ) (0 at the start, so the pull does not kick the joints, 1 from the end on)
+POSTURE_LAWS = ("constant", "progress")
+
+#: the keys a tuning file may hold, per table
+TUNING_KEYS = {
+    "": ("filter", "task", "posture", "step", "release"),
+    "filter": ("threshold", "max_damping", "profile"),
+    "task": ("length_scale_m_per_rad", "feedback_gain_per_s"),
+    "posture": ("gain_per_s", "cost", "law", "joint_gain_per_s"),
+    "step": ("metric", "solver"),
+    "release": ("mechanism", "hold_gain", "window_s", "min_duration_s"),
+}
+#: the keys a task file may hold, per table (``paper`` and ``robot_parameters`` are free-form)
+EXPERIMENT_KEYS = {
+    "": (
+        "name", "title", "paper_section", "robot", "start_posture", "frame", "task", "rate_hz", "settle_max_s",
+        "duration_s", "mean_speed_m_s", "min_duration_s", "paper", "layout", "orientation", "targets",
+        "sequence", "robot_parameters",
+    ),
+    "layout": ("origin_m", "x_axis", "y_axis"),
+    "orientation": ("reference_heading_deg",),
+    "sequence": ("targets", "approach"),
+}  # fmt: skip
+TARGET_KEYS = ("position_m", "position_cm", "heading_deg")
 
 
 class Tuning(NamedTuple):
@@ -61,6 +87,8 @@ class Tuning(NamedTuple):
     metric: str = "inertia"
     solver: str | None = None
     joint_gains: tuple[tuple[str, float], ...] = ()  # (joint-name pattern, posture gain in 1/s)
+    release: Release = Release("none")
+    posture_law: str = "constant"
 
     def posture_gains(self, robot: Robot) -> np.ndarray:
         """Posture gain (1/s) of each velocity coordinate of ``robot``: :attr:`posture_gain`, or the gain of the
@@ -81,6 +109,8 @@ class Tuning(NamedTuple):
             "posture_gain": self.posture_gain,
             "posture_cost": self.posture_cost,
             "joint_posture_gains": dict(self.joint_gains),
+            "posture_law": self.posture_law,
+            "release": self.release._asdict(),
             "metric": self.metric,
             "solver": self.solver,
         }
@@ -175,13 +205,34 @@ def _get(
     return value
 
 
+def _check_keys(data: dict[str, Any], schema: dict[str, tuple[str, ...]], where: str) -> None:
+    """:class:`TaskFileError` naming the first key of ``data`` (or of one of its tables) that ``schema`` does
+    not list, with the valid keys of that table."""
+    for table, allowed in schema.items():
+        values = data if not table else data.get(table, {})
+        if not isinstance(values, dict):
+            raise TaskFileError(f"{where}: [{table}] must be a table, got {values!r}")
+        for key in values:
+            if key not in allowed:
+                place = f"[{table}]" if table else "the top level"
+                raise TaskFileError(
+                    f"{where}: unknown key {key!r} in {place}; valid keys: {', '.join(allowed)}"
+                )
+
+
 def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
     """The tuning in ``path`` (default: the shipped ``tasks/tuning.toml``)."""
     path = task_file("tuning.toml") if path is None else Path(path)
     data = _read_toml(path)
     where = str(path)
-    flt, task, posture, step = (data.get(k, {}) for k in ("filter", "task", "posture", "step"))
+    _check_keys(data, TUNING_KEYS, where)
+    flt, task, posture, step, release = (
+        data.get(k, {}) for k in ("filter", "task", "posture", "step", "release")
+    )
     number = (int, float)
+    law = _get(posture, "law", str, where, "constant")
+    if law not in POSTURE_LAWS:
+        raise TaskFileError(f"{where}: [posture] law {law!r} is not one of {', '.join(POSTURE_LAWS)}")
     try:
         return Tuning(
             filter=SigmaFilter(
@@ -199,6 +250,15 @@ def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
                 (str(k), float(_get(posture.get("joint_gain_per_s", {}), k, number, where)))
                 for k in posture.get("joint_gain_per_s", {})
             ),
+            release=Release(
+                _get(release, "mechanism", str, where, "none"),
+                float(_get(release, "hold_gain", number, where, Release._field_defaults["hold_gain"])),
+                float(_get(release, "window_s", number, where, Release._field_defaults["window"])),
+                float(
+                    _get(release, "min_duration_s", number, where, Release._field_defaults["min_duration"])
+                ),
+            ).checked(),
+            posture_law=law,
         )
     except TaskFileError:
         raise
@@ -217,6 +277,7 @@ def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
             raise UnknownNameError("experiment", key, available_experiments(), hint="or a .toml task file")
     data = _read_toml(path)
     where = str(path)
+    _check_keys(data, EXPERIMENT_KEYS, where)
     number = (int, float)
     task = _get(data, "task", str, where)
     if task not in TASK_KINDS:
@@ -270,6 +331,13 @@ def _targets(data: dict[str, Any], where: str) -> dict[str, Target]:
         raise TaskFileError(f"{where}: no targets")
     out = {}
     for name, spec in table.items():
+        if not isinstance(spec, dict):
+            raise TaskFileError(f"{where}: target {name!r} must be a table, got {spec!r}")
+        unknown = sorted(set(spec) - set(TARGET_KEYS))
+        if unknown:
+            raise TaskFileError(
+                f"{where}: target {name!r} has unknown key {unknown[0]!r}; valid keys: {', '.join(TARGET_KEYS)}"
+            )
         if "position_m" in spec:
             position = np.asarray(spec["position_m"], dtype=float)
             if position.shape != (3,):

@@ -1,10 +1,12 @@
 """Figures of motions (matplotlib, written atomically as PNG).
 
-- :func:`hand_paths`: paths of the hand with the straight chords of each movement (the paper's Fig. 2).
+- :func:`hand_paths`: paths of the hand with the straight chords of each movement (the paper's Fig. 2); with
+  ``studied``, the sequence in black and the studied movements in red (Figs. 6a, 8a, 10a, 12a).
 - :func:`speed_profiles`: hand speed against the minimum-jerk profile, in normalised time.
 - :func:`rotation_profiles`: progress along the SO(3) geodesic against minimum jerk (Figs. 3, 6).
 - :func:`singular_values`: σ_i and α_i over time with the filter threshold.
 - :func:`sweep_maps`: LI of tests 1 and 2 over the (threshold, max_damping) grid with the tuning marked.
+- :func:`release_comparison`: one movement tracked with several release mechanisms: path, speed, σ and α.
 """
 
 from __future__ import annotations
@@ -59,8 +61,13 @@ def hand_paths(
     view: str = "top",
     title: str = "",
     include_approach: bool = False,
+    studied: dict[str, str] | None = None,
 ) -> Any:
-    """Paths of ``frame`` for each ``(label, motion)``, every movement with its dashed chord."""
+    """Paths of ``frame`` for each ``(label, motion)``, every movement with its dashed chord.
+
+    ``studied`` maps movement labels to the names the paper gives them (e.g. ``{"C→E": "3.1"}``): those are
+    drawn in red and named, the rest of the sequence in black, as in the paper's Figs. 6a and 8a.
+    """
     plt = _pyplot()
     h, sign, v, hlabel, vlabel = VIEWS[view]
     fig, ax = plt.subplots(figsize=(5.5, 5.0))
@@ -72,9 +79,12 @@ def hand_paths(
                 continue
             p = points[_window(movement)]
             x = sign * p[:, h]
-            ax.plot(x, p[:, v], color=color, lw=1.8, label=label if first else None)
-            ax.plot([x[0], x[-1]], [p[0, v], p[-1, v]], color=color, lw=0.8, ls="--", alpha=0.7)
-            ax.annotate(movement.label, (x[-1], p[-1, v]), fontsize=7, color=color, xytext=(3, 3),
+            name = (studied or {}).get(movement.label)
+            shade = color if studied is None else ("tab:red" if name else "k")
+            ax.plot(x, p[:, v], color=shade, lw=2.2 if name else 1.4, label=label if first else None)
+            ax.plot([x[0], x[-1]], [p[0, v], p[-1, v]], color=shade, lw=0.8, ls="--", alpha=0.7)
+            text = f"{movement.label} ({name})" if name else movement.label
+            ax.annotate(text, (x[-1], p[-1, v]), fontsize=7, color=shade, xytext=(3, 3),
                         textcoords="offset points")  # fmt: skip
             first = False
     ax.set_xlabel(hlabel)
@@ -193,4 +203,44 @@ def sweep_maps(
         ax.set_title(label, fontsize=10)
     axes[0].set_ylabel("threshold ε")
     axes[0].legend(fontsize=8, loc="lower right")
+    return fig
+
+
+def release_comparison(
+    runs: Sequence[tuple[str, Motion]], frame: str, threshold: float, view: str = "side", title: str = ""
+) -> Any:
+    """One reach tracked with several release mechanisms (``(label, motion)``, the first movement of each that
+    is not an approach): its path, its speed ``v·T/D`` against minimum jerk, the smallest singular value σ_min
+    with the threshold ε, and the largest damping α over time."""
+    plt = _pyplot()
+    h, sign, v, hlabel, vlabel = VIEWS[view]
+    fig, axes = plt.subplots(2, 2, figsize=(10.0, 7.0))
+    (path_ax, speed_ax), (sigma_ax, alpha_ax) = axes
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for (label, motion), color in zip(runs, colors, strict=False):
+        movement, w, tau, t = next(_studied_windows(motion))
+        p = motion.positions(frame)[w]
+        path_ax.plot(sign * p[:, h], p[:, v], color=color, lw=1.6, label=label)
+        path_ax.plot(sign * p[[0, -1], h], p[[0, -1], v], color="k", lw=0.8, ls="--")
+        chord = float(np.linalg.norm(p[-1] - p[0]))
+        speed_ax.plot(
+            tau, metrics.speed_profile(t, p) * (t[-1] - t[0]) / chord, color=color, lw=1.4, label=label
+        )
+        steps = slice(movement.start, movement.settle)
+        st = motion.step_times[steps] - motion.t[movement.start]
+        sigma_ax.plot(st, motion.sigma[steps].min(axis=1), color=color, lw=1.4, label=label)
+        alpha_ax.plot(st, motion.alpha[steps].max(axis=1), color=color, lw=1.4, label=label)
+    grid = np.linspace(0.0, 1.0, 201)
+    speed_ax.plot(grid, minimum_jerk_velocity(grid), "k--", lw=1.5, label="minimum jerk")
+    sigma_ax.axhline(threshold, color="k", ls="--", lw=1, label=f"threshold ε = {threshold:g}")
+    path_ax.set(xlabel=hlabel, ylabel=vlabel, title="hand path; dashed: straight chord")
+    path_ax.set_aspect("equal", adjustable="datalim")
+    speed_ax.set(xlabel="τ = t / T", ylabel="speed × T / D", title="hand speed")
+    sigma_ax.set(xlabel="t (s)", ylabel="σ_min of J L⁻ᵀ", title="smallest singular value")
+    alpha_ax.set(xlabel="t (s)", ylabel="largest α_i", title="filter damping")
+    for ax in axes.ravel():
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title or "release of what the filter holds back", fontsize=11)
+    fig.tight_layout()
     return fig

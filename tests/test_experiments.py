@@ -102,6 +102,49 @@ def test_task_file_errors(tmp_path):
         load_experiment(tmp_path / "missing.toml")
 
 
+def test_unknown_task_file_keys_name_the_valid_keys(tmp_path):
+    good = (
+        'name = "x"\nrobot = "human23"\nframe = "right_hand"\ntask = "position"\nrate_hz = 50\n'
+        'duration_s = 1.0\n[targets]\nA = { position_m = [0.3, -0.2, 0.3] }\n[sequence]\ntargets = ["A"]\n'
+    )
+    path = tmp_path / "keys.toml"
+    for text, match in (
+        (good.replace("rate_hz", "rate"), "unknown key 'rate' in the top level; valid keys: name, title"),
+        (good + "aproach = true\n", "unknown key 'aproach' in \\[sequence\\]; valid keys: targets, approach"),
+        (good.replace("position_m", "pos_m"), "target 'A' has unknown key 'pos_m'; valid keys: position_m"),
+    ):
+        path.write_text(text)
+        with pytest.raises(qr.TaskFileError, match=match):
+            load_experiment(path)
+    tuning = tmp_path / "tuning.toml"
+    base = "[filter]\nthreshold = 0.4\nmax_damping = 16\n[task]\nlength_scale_m_per_rad = 0.15\n"
+    base += "feedback_gain_per_s = 10\n[posture]\ngain_per_s = 2\ncost = 0.01\n"
+    for text, match in (
+        (
+            base + "[relase]\n",
+            "unknown key 'relase' in the top level; valid keys: filter, task, posture, step",
+        ),
+        (
+            base + "[release]\nhold = 0.1\n",
+            "unknown key 'hold' in \\[release\\]; valid keys: mechanism, hold_gain",
+        ),
+        (base + "[release]\nmechanism = 'jolt'\n", "release mechanism 'jolt'.*handover, none"),
+        (base + "[release]\nhold_gain = 2.0\n", "hold_gain must be in \\(0, 1\\)"),
+        (
+            base.replace("cost = 0.01", "cost = 0.01\nlaw = 'ramp'"),
+            "law 'ramp' is not one of constant, progress",
+        ),
+    ):
+        tuning.write_text(text)
+        with pytest.raises(qr.QPReachError, match=match):
+            load_tuning(tuning)
+    tuning.write_text(
+        base + "[release]\nmechanism = 'handover'\n[posture.joint_gain_per_s]\n'*_wrist_*' = 40\n"
+    )
+    loaded = load_tuning(tuning)
+    assert loaded.release.mechanism == "handover" and loaded.posture_law == "constant"
+
+
 def test_user_task_file_runs(tmp_path):
     path = tmp_path / "mine.toml"
     path.write_text(
