@@ -30,7 +30,7 @@ from .reference import pose_distance, reach_duration
 from .release import Release
 from .robot import Robot, load_robot
 from .tasks import FrameTask, PostureTask
-from .tracking import Reach, track
+from .tracking import POSTURE_LAWS, Reach, track
 
 __all__ = [
     "TASK_KINDS",
@@ -49,9 +49,6 @@ __all__ = [
 ]
 
 TASK_KINDS = ("position", "orientation", "pose")
-#: how the null-space posture pull follows a reach: at its full gain throughout (the paper's P z), or scaled by
-#: the reach's progress s(τ) (0 at the start, so the pull does not kick the joints, 1 from the end on)
-POSTURE_LAWS = ("constant", "progress")
 
 #: the keys a tuning file may hold, per table
 TUNING_KEYS = {
@@ -408,6 +405,8 @@ def run_experiment(
         settle=exp.settle_max,
         feedback_gain=tuning.feedback_gain,
         progress=progress,
+        release=tuning.release,
+        posture_law=tuning.posture_law,
     )
     motion.meta.update({"experiment": exp.name, "tuning": tuning.as_dict(), "task_file": exp.path})
     results = [

@@ -104,7 +104,7 @@ def hand_state(poses: Sequence[pin.SE3], dt: float, window: float) -> tuple[np.n
     differences of the last two or three samples.
     """
     count = max(4, round(window / dt) + 1)
-    recent = list(poses[-count:])
+    recent = list(poses)[-count:]
     recent = [recent[0]] * (count - len(recent)) + recent
     times = dt * (np.arange(count) - (count - 1))
     design = np.c_[np.ones(count), times, 0.5 * times**2, times**3 / 6.0]

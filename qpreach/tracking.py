@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import deque
 from collections.abc import Iterable, Mapping
 from typing import NamedTuple
 
@@ -24,15 +25,19 @@ from .exceptions import InvalidParameterError, UnknownNameError
 from .ik import IK
 from .motion import Motion, Movement
 from .poses import as_se3, frame_pose
-from .reference import PoseReference
+from .reference import PoseReference, RetimedReference
+from .release import Release
 from .tasks import FrameTask
+from .timelaw import minimum_jerk
 
-__all__ = ["DEFAULT_FEEDBACK_GAIN", "SETTLED", "Reach", "ReachWarning", "reach", "track"]
+__all__ = ["DEFAULT_FEEDBACK_GAIN", "POSTURE_LAWS", "SETTLED", "Reach", "ReachWarning", "reach", "track"]
 
 #: Settling ends once every driven frame is within this fraction of the tolerances.
 SETTLED = 0.1
 #: Default feedback gain K of :func:`track` (1/s): the shipped tuning's (``tasks/tuning.toml``).
 DEFAULT_FEEDBACK_GAIN = 10.0
+#: how the posture reference follows each reach (see :func:`track`)
+POSTURE_LAWS = ("constant", "moving")
 
 
 class ReachWarning(UserWarning):
@@ -75,11 +80,14 @@ def track(
     orientation_tolerance: float = 1e-2,
     progress: bool = False,
     feedback_gain: float = DEFAULT_FEEDBACK_GAIN,
+    release: Release | None = None,
+    posture_law: str = "constant",
 ) -> Motion:
     """Track a sequence of reaches from ``q0``; returns the motion with one :class:`Movement` per reach.
 
-    The IK's task targets are driven while tracking runs and restored when it returns (or raises): the caller's
-    tasks end as they started. A task without a target holds the pose it has at ``q0`` while it is not driven.
+    The IK's task targets (and, with ``posture_law="moving"``, its posture reference) are driven while tracking
+    runs and restored when it returns (or raises): the caller's tasks end as they started. A task without a
+    target holds the pose it has at ``q0`` while it is not driven.
 
     Args:
         ik: the step (its tasks are the frames a reach may drive; tasks not driven hold their target).
@@ -98,6 +106,14 @@ def track(
             a rate that does not depend on the control rate. ``K = rate`` aims each step at the reference at
             ``t_{k+1}`` (exactly for positions, to first order in the step for orientations). Default
             :data:`DEFAULT_FEEDBACK_GAIN`, the shipped tuning's.
+        release: how what the filter holds back is released (:class:`~qpreach.release.Release`; ``None``: not
+            at all, the plain closed loop). With ``"handover"``, the step at which a held direction lets go is
+            taken again toward the rest of the reach re-planned from the frame's actual state
+            (:meth:`~qpreach.release.Release.retime`); the motion lists them in ``meta["handovers"]``.
+        posture_law: ``"constant"``: the posture task pulls toward its reference throughout (the paper's
+            ``P z``); ``"moving"``: during each reach its reference moves from the configuration at the start of
+            the reach to the task's ``q_ref`` on the reach's time law, ``q₀ ⊕ s(t/T)(q_ref ⊖ q₀)``, so that the
+            pull is zero when the reach starts (the joints start at rest) and keeps its stiffness throughout.
     """
     reaches = [reaches] if isinstance(reaches, Reach) else list(reaches)
     if not reaches:
@@ -110,14 +126,20 @@ def track(
         ("orientation_tolerance", orientation_tolerance),
     ):
         _check_number(value, name, positive=True)
+    release = Release("none") if release is None else release.checked()
+    if posture_law not in POSTURE_LAWS:
+        raise UnknownNameError("posture law", posture_law, POSTURE_LAWS)
     tasks = {task.frame: task for task in ik.tasks}
     saved = [(task, task.target) for task in ik.tasks]
+    posture_ref = None if ik.posture is None else ik.posture.q_ref
     try:
         return _track(ik, q0, reaches, tasks, rate, settle, (position_tolerance, orientation_tolerance), progress,
-                      feedback_gain)  # fmt: skip
+                      feedback_gain, release, posture_law if ik.posture is not None else "constant")  # fmt: skip
     finally:
         for task, target in saved:
             task.target = target
+        if ik.posture is not None:
+            ik.posture.q_ref = posture_ref
 
 
 def _check_number(value: object, name: str, positive: bool) -> None:
@@ -140,6 +162,8 @@ def _track(
     tolerances: tuple[float, float],
     progress: bool,
     feedback_gain: float,
+    release: Release,
+    posture_law: str,
 ) -> Motion:
     robot = ik.robot
     q = robot.check_configuration(q0)
@@ -166,6 +190,10 @@ def _track(
     for frame, task in tasks.items():
         targets[frame][0] = task.target.homogeneous
 
+    posture = ik.posture
+    rest = None if posture is None else posture.q_ref
+    history = max(4, round(release.window / dt) + 1)  # samples the hand-over fits the hand's state to
+    handovers: list[dict[str, object]] = []
     bar = tqdm(total=total - 1, unit="step", leave=False, disable=not progress)
     movements, k = [], 0
     for plan, (n_move, n_settle) in zip(plans, counts, strict=True):
@@ -175,14 +203,30 @@ def _track(
             )
             for frame, goal in plan.goals.items()
         }
-        start = k
+        start, held, q_start = k, False, q.copy()
+        recent = {frame: deque([pose(frame, q)], maxlen=history) for frame in refs}
         for i in range(n_move + n_settle):
             if i >= n_move and _within(refs, tasks, q, pose, tolerances, SETTLED):
                 break
-            for frame, ref in refs.items():
-                tasks[frame].target = _clik_target(ref, i * dt, dt, pose(frame, q), feedback_gain * dt)
+            if posture_law == "moving":
+                progress_now = float(minimum_jerk(i * dt / plan.duration))
+                posture.q_ref = pin.interpolate(robot.model, q_start, rest, progress_now)
+            _aim(tasks, refs, recent, i * dt, dt, feedback_gain)
             step = ik.step(q, dt)
+            if release.enabled:
+                if held and not release.held(step.sigma, step.alpha):
+                    # the held direction lets go: re-plan the rest from where the hand is, take the step again
+                    refs = {
+                        frame: release.retime(recent[frame], dt, ref.goal, i * dt, plan.duration - i * dt)
+                        for frame, ref in refs.items()
+                    }
+                    handovers.append({"movement": plan.label, "time": round(i * dt, 9)})
+                    _aim(tasks, refs, recent, i * dt, dt, feedback_gain)
+                    step = ik.step(q, dt)
+                held = release.held(step.sigma, step.alpha)
             q = step.q
+            for frame in refs:
+                recent[frame].append(pose(frame, q))
             sigma[k], alpha[k], active[k] = step.sigma, step.alpha, step.active
             solver.append(step.solver)
             status.append(step.status)
@@ -212,13 +256,31 @@ def _track(
             "rate": rate,
             "settle": settle,
             "feedback_gain_per_s": feedback_gain,
+            "release": release._asdict(),
+            "posture_law": posture_law,
+            "handovers": handovers,
         },
     )
     motion.use_robot(robot)
     return motion
 
 
-def _clik_target(ref: PoseReference, t: float, dt: float, actual: pin.SE3, k_dt: float) -> pin.SE3:
+def _aim(
+    tasks: Mapping[str, FrameTask],
+    refs: Mapping[str, PoseReference | RetimedReference],
+    recent: Mapping[str, deque[pin.SE3]],
+    t: float,
+    dt: float,
+    feedback_gain: float,
+) -> None:
+    """Set each driven task's target for the step leaving time ``t`` (see :func:`track`)."""
+    for frame, ref in refs.items():
+        tasks[frame].target = _clik_target(ref, t, dt, recent[frame][-1], feedback_gain * dt)
+
+
+def _clik_target(
+    ref: PoseReference | RetimedReference, t: float, dt: float, actual: pin.SE3, k_dt: float
+) -> pin.SE3:
     """Target whose error from ``actual`` is ``[X_d(t+dt) ⊖ X_d(t)] + k_dt [X_d(t) ⊖ actual]`` (world frame)."""
     now, later = ref.pose(t), ref.pose(t + dt)
     move = later.translation - now.translation + k_dt * (now.translation - actual.translation)
