@@ -37,6 +37,22 @@ CRITERIA = {
     "rotation_max_dr": 0.05,
     "final_position_error": 1e-3,
     "final_orientation_error": 1e-2,
+    # issue 11: the paper's two kinds of experiment-3 movement (its simulated 1.97 % and 5.32 %)
+    "movement_3_1_li_band": (1.0, 3.0),
+    "movement_3_2_li_band": (3.5, 8.0),
+    # issue 11: every studied movement with a chord of at least smooth_min_chord (m) as smooth as captured
+    # reaches: dimensionless jerk at most the kinesis upper quartile of issue 11 (150), no 10 ms speed change
+    # above 10 % of the peak, and joints at rest when it starts (first-step joint speeds, rad/s)
+    "smooth_min_chord": 0.05,
+    "max_dimensionless_jerk": 150.0,
+    "max_speed_change": 0.10,
+    "max_first_step_joint_speed": 0.5,
+}
+#: the release mechanisms compared on test 2 in release_test2.png: label -> changes to the tuning
+RELEASE_VARIANTS = {
+    "paper: quadratic profile, plain closed loop": {"profile": "quadratic", "release": "none"},
+    "quartic profile, plain closed loop": {"release": "none"},
+    "quartic profile, minimum-jerk hand-over (the tuning)": {},
 }
 #: the README section this command rewrites (``--readme``), see :mod:`qpreach.readme`
 README_SECTION = "results"
@@ -123,9 +139,26 @@ def reproduce(
     }
     test2 = next(e for e in report["experiments"] if e["name"] == "test2")
     test2["unfiltered"] = experiment_entry(results["test2_unfiltered"])["movements"]
-    report["figures"] = write_figures(results, tuning, out)
+    report["kinesis"] = kinesis_distribution()
+    report["figures"] = write_figures(results, tuning, out, rate)
     report["checks"] = checks(report)
     return report, results
+
+
+#: the smoothness of captured reaches printed beside the simulated values (issue 11)
+KINESIS_KEYS = ("linearity_index", "dimensionless_jerk", "sparc", "max_speed_change")
+
+
+def kinesis_distribution() -> dict[str, Any]:
+    """Median and quartiles of the 45 captured kinesis reaches (``qpreach/data/kinesis``, preset ``kinesis``:
+    the 8 Hz low-passed index marker, onset and offset at 10 % of the peak speed), measured by the same
+    :func:`qpreach.metrics.movement_metrics` as the simulated movements."""
+    from qpreach.capture import AnalysisSettings, analyze_capture, load_capture, load_preset, sample_file
+
+    preset = load_preset("kinesis")
+    capture = load_capture(sample_file("kinesis"), **preset["import"])
+    summary = analyze_capture(capture, AnalysisSettings(**preset["analysis"])).summary()
+    return {"reaches": summary["accepted"], **{key: summary[key] for key in KINESIS_KEYS}}
 
 
 def experiment_entry(result: ExperimentResult) -> dict[str, Any]:
@@ -196,6 +229,28 @@ def checks(report: dict[str, Any]) -> list[dict[str, Any]]:
     )
     crossed = max(e["limit_violation"] for e in report["experiments"])
     add("every movement: joint limits (largest violation, rad)", crossed, crossed <= 1e-9, "<= 1e-9")
+    exp3 = by_name["exp3"]
+    for key, name in (("movement_3_1", "3.1"), ("movement_3_2", "3.2")):
+        label = exp3["paper"][key].get("movement")
+        lo, hi = CRITERIA[f"{key}_li_band"]
+        li = next((m["linearity_index"] for m in studied(exp3) if m["label"] == label), float("nan"))
+        add(f"exp 3: paper {name} ({label}), LI (%)", li, lo <= li <= hi, f"{lo:g} to {hi:g}")
+    moving = [m for e in report["experiments"] for m in studied(e)]
+    smooth = [m for m in moving if (m["chord_length"] or 0.0) >= CRITERIA["smooth_min_chord"]]
+    jerk = max(m["dimensionless_jerk"] for m in smooth)
+    limit = CRITERIA["max_dimensionless_jerk"]
+    add("every studied reach ≥ 5 cm: dimensionless jerk (max)", jerk, jerk <= limit, f"<= {limit:g}")
+    change = max(m["max_speed_change"] for m in smooth)
+    limit = CRITERIA["max_speed_change"]
+    add(
+        "every studied reach ≥ 5 cm: 10 ms speed change (max, of the peak)",
+        change,
+        change <= limit,
+        f"<= {limit:g}",
+    )
+    kick = max(m["first_step_joint_speed"] for m in moving)
+    limit = CRITERIA["max_first_step_joint_speed"]
+    add("every studied movement: first-step joint speed (max, rad/s)", kick, kick <= limit, f"<= {limit:g}")
     return rows
 
 
@@ -204,27 +259,42 @@ def _fmt(value: float | None, digits: int = 2, scale: float = 1.0) -> str:
 
 
 def table_rows(report: dict[str, Any]) -> list[list[str]]:
-    """Rows: experiment, movement, LI (%), dr_max, final errors (mm, rad), the paper's captured / simulated."""
+    """Rows: experiment, movement, LI (%), dr_max, smoothness, final errors (mm, rad), the paper's captured and
+    simulated values (for experiment 3, beside the movements that play the paper's 3.1 and 3.2)."""
     rows = []
     for entry in report["experiments"]:
         paper = entry["paper"]
+        named = {p["movement"]: (k, p) for k, p in paper.items() if isinstance(p, dict) and "movement" in p}
         for m in studied(entry):
             captured, simulated = _paper_columns(entry["name"], paper)
-            rows.append([entry["name"], m["label"], _fmt(m["linearity_index"]), _fmt(m["dr_max"], 3),
+            label = m["label"]
+            if label in named:
+                key, p = named[label]
+                label = f"{label} (paper {key[-3:].replace('_', '.')})"
+                captured = f"LI {p['captured_linearity_index_percent']}, dr {p['captured_dr_max']}"
+                simulated = f"LI {p['simulated_linearity_index_percent']}, dr {p['simulated_dr_max']}"
+            rows.append([entry["name"], label, _fmt(m["linearity_index"]), _fmt(m["dr_max"], 3),
                          *_smoothness(m), _fmt(m["final_position_error"], 3, 1e3),
                          _fmt(m["final_orientation_error"], 4), captured, simulated])  # fmt: skip
         if entry["name"] == "test2":
             u = entry["unfiltered"][0]
             rows.append(["test2", "front, no filter", _fmt(u["linearity_index"]), "–", *_smoothness(u),
                          _fmt(u["final_position_error"], 3, 1e3), "–", "", ""])  # fmt: skip
-        for key in ("movement_3_1", "movement_3_2"):
-            if key in paper:
-                p = paper[key]
-                rows.append([entry["name"], f"paper {key[-3:].replace('_', '.')}: {p['description']}", "", "", "", "",
-                             "", "", "",
-                             f"LI {p['captured_linearity_index_percent']}, dr {p['captured_dr_max']}",
-                             f"LI {p['simulated_linearity_index_percent']}, dr {p['simulated_dr_max']}"])  # fmt: skip
     return rows
+
+
+def kinesis_row(report: dict[str, Any]) -> list[str]:
+    """The captured reaches' medians [quartiles] in the LI, DLJ, SPARC and speed-change columns."""
+    k = report["kinesis"]
+
+    def cell(key: str, digits: int, scale: float = 1.0) -> str:
+        d = k[key]
+        return (
+            f"{d['median'] * scale:.{digits}f} [{d['q1'] * scale:.{digits}f}, {d['q3'] * scale:.{digits}f}]"
+        )
+
+    return ["kinesis", f"{k['reaches']} captured reaches: median [quartiles]", cell("linearity_index", 1), "",
+            cell("dimensionless_jerk", 0), cell("sparc", 2), cell("max_speed_change", 1, 100.0), "", "", "", ""]  # fmt: skip
 
 
 def _smoothness(m: dict[str, Any]) -> list[str]:
@@ -262,7 +332,7 @@ HEADER = [
 
 
 def format_table(report: dict[str, Any]) -> str:
-    rows = [HEADER, *table_rows(report)]
+    rows = [HEADER, *table_rows(report), kinesis_row(report)]
     widths = [max(len(r[i]) for r in rows) for i in range(len(HEADER))]
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip() for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
@@ -277,10 +347,30 @@ def format_checks(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_figures(results: dict[str, ExperimentResult], tuning: Tuning, out: Path) -> dict[str, str]:
+def release_runs(tuning: Tuning, rate: float | None) -> list[tuple[str, Motion]]:
+    """Test 2 tracked with each of :data:`RELEASE_VARIANTS` (the paper's λ_max = 16 for its quadratic profile)."""
+    from qpreach.experiment import run_experiment
+    from qpreach.filter import SigmaFilter
+
+    runs = []
+    for label, change in RELEASE_VARIANTS.items():
+        flt = tuning.filter
+        if "profile" in change:
+            flt = SigmaFilter(flt.threshold, 16.0, change["profile"])
+        release = tuning.release._replace(mechanism=change.get("release", tuning.release.mechanism))
+        runs.append(
+            (label, run_experiment("test2", tuning._replace(filter=flt, release=release), rate=rate).motion)
+        )
+    return runs
+
+
+def write_figures(
+    results: dict[str, ExperimentResult], tuning: Tuning, out: Path, rate: float | None = None
+) -> dict[str, str]:
     from qpreach import plots
 
     frame = "right_hand"
+    studied = results["exp3"].experiment.studied
     figures = {
         "paths_test1.png": plots.hand_paths([("simulated", results["test1"].motion)], frame, "top",
                                             "test 1: hand paths (top view); dashed: straight chords"),
@@ -288,13 +378,17 @@ def write_figures(results: dict[str, ExperimentResult], tuning: Tuning, out: Pat
                                              ("no filter", results["test2_unfiltered"].motion)], frame, "side",
                                             "test 2: hand path (side view); dashed: straight chord"),
         "paths_exp3.png": plots.hand_paths([("simulated", results["exp3"].motion)], frame, "top",
-                                           "experiment 3: hand paths (top view); dashed: straight chords"),
+                                           "experiment 3: hand paths (top view), the paper's 3.1 and 3.2 in red",
+                                           studied=studied),
+        "speed_exp3.png": plots.speed_profiles(results["exp3"].motion, frame, "experiment 3: hand speed"),
         "speed_test1.png": plots.speed_profiles(results["test1"].motion, frame, "test 1: hand speed"),
         "speed_test2.png": plots.speed_profiles(results["test2"].motion, frame, "test 2: hand speed"),
         "rotation_exp2.png": plots.rotation_profiles(results["exp2"].motion, frame, "experiment 2: rotation"),
         "rotation_exp3.png": plots.rotation_profiles(results["exp3"].motion, frame, "experiment 3: rotations"),
         "sigma_test2.png": plots.singular_values(results["test2"].motion, tuning.filter.threshold,
                                                  "test 2: singular values of J L⁻ᵀ and filter damping"),
+        "release_test2.png": plots.release_comparison(release_runs(tuning, rate), frame, tuning.filter.threshold,
+                                                      title="test 2: releasing what the filter holds back"),
     }  # fmt: skip
     for name, fig in figures.items():
         plots.save(fig, out / name)
@@ -319,7 +413,8 @@ def results_markdown(report: dict[str, Any], out: Path, relative_to: Path) -> st
         "| " + " | ".join(HEADER) + " |",
         "|" + "---|" * len(HEADER),
     ]
-    lines += ["| " + " | ".join(cell.replace("|", "/") for cell in row) + " |" for row in table_rows(report)]
+    rows = [*table_rows(report), kinesis_row(report)]
+    lines += ["| " + " | ".join(cell.replace("|", "/") for cell in row) + " |" for row in rows]
     lines += ["", "Checks:", ""]
     lines += [
         f"- {'✔' if c['ok'] else '✘'} {c['check']}: {c['value']:.4g} ({c['limit']})" for c in report["checks"]

@@ -10,6 +10,7 @@ that every experiment shares. :func:`run_experiment` tracks the sequence and mea
 from __future__ import annotations
 
 import fnmatch
+import itertools
 import os
 import tomllib
 from dataclasses import dataclass, field
@@ -143,6 +144,8 @@ class Experiment:
     reference_heading: float = 0.0
     robot_parameters: dict[str, float] = field(default_factory=dict)
     paper_numbers: dict[str, Any] = field(default_factory=dict)
+    #: movement label -> the paper's name for it (``{"C→E": "3.1"}``), from ``[paper.movement_*] movement``
+    studied: dict[str, str] = field(default_factory=dict)
     path: str = ""
 
 
@@ -291,6 +294,7 @@ def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
     speed = data.get("mean_speed_m_s")
     if (duration is None) == (speed is None):
         raise TaskFileError(f"{where}: give exactly one of duration_s and mean_speed_m_s")
+    paper = dict(_get(data, "paper", dict, where, {}))
     return Experiment(
         name=_get(data, "name", str, where),
         title=_get(data, "title", str, where, ""),
@@ -311,9 +315,27 @@ def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
             _get(data.get("orientation", {}), "reference_heading_deg", number, where, 0)
         ),
         robot_parameters=dict(data.get("robot_parameters", {})),
-        paper_numbers=dict(data.get("paper", {})),
+        paper_numbers=paper,
+        studied=_studied(paper, sequence, where),
         path=str(path),
     )
+
+
+def _studied(paper: dict[str, Any], sequence: list[str], where: str) -> dict[str, str]:
+    """Movement label -> the paper's name for it, from each ``[paper.movement_X_Y]`` table's ``movement`` key
+    (``"C→E"`` is the reach from C to E of the sequence); the label must name a movement of the sequence."""
+    labels = [f"{a}→{b}" for a, b in itertools.pairwise(sequence)]
+    studied = {}
+    for key, table in paper.items():
+        if key.startswith("movement_") and isinstance(table, dict) and "movement" in table:
+            label = table["movement"]
+            if label not in labels:
+                raise TaskFileError(
+                    f"{where}: [paper.{key}] movement {label!r} is not a movement of the sequence; "
+                    f"movements: {', '.join(labels)}"
+                )
+            studied[label] = key.removeprefix("movement_").replace("_", ".")
+    return studied
 
 
 def _targets(data: dict[str, Any], where: str) -> dict[str, Target]:
@@ -408,7 +430,14 @@ def run_experiment(
         release=tuning.release,
         posture_law=tuning.posture_law,
     )
-    motion.meta.update({"experiment": exp.name, "tuning": tuning.as_dict(), "task_file": exp.path})
+    motion.meta.update(
+        {
+            "experiment": exp.name,
+            "tuning": tuning.as_dict(),
+            "task_file": exp.path,
+            "paper_movements": dict(exp.studied),
+        }
+    )
     results = [
         MovementResult(m, movement_result(motion, m, exp.frame, task.has_orientation))
         for m in motion.movements
@@ -420,13 +449,27 @@ def movement_result(motion: Motion, movement: Movement, frame: str, orientation:
     """Metrics of one movement over its samples ``start … settle`` (the hand's whole path to its goal).
 
     See :func:`qpreach.metrics.movement_metrics`: path metrics are ``None`` for a pure rotation, rotation
-    metrics for a position-only task.
+    metrics for a position-only task. Also ``first_step_joint_speed`` and ``last_step_joint_speed``: the largest
+    joint speed (rad/s, m/s for a prismatic joint) over the movement's first and last step, ``|q_{k+1} ⊖ q_k|/dt``
+    (a reach that starts and ends at rest has both near 0).
     """
     window = slice(movement.start, movement.settle + 1)
     t, points = motion.t[window], motion.positions(frame)[window]
     rotations = motion.rotations(frame)[window] if orientation else None
     values = metrics.movement_metrics(t, points, rotations)
+    model = motion.load_robot().model
+    ends = {}
+    for key, k in (
+        ("first_step_joint_speed", movement.start),
+        ("last_step_joint_speed", movement.settle - 1),
+    ):
+        if movement.settle > movement.start:
+            step = pin.difference(model, motion.q[k], motion.q[k + 1])
+            ends[key] = float(np.abs(step).max() / (motion.t[k + 1] - motion.t[k]))
+        else:
+            ends[key] = None
     values.update(
+        **ends,
         label=movement.label,
         approach=movement.approach,
         reached=movement.reached,

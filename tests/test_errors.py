@@ -89,7 +89,7 @@ def test_bad_target(panda):
 def test_bad_filter(threshold, damping):
     with pytest.raises(qr.InvalidParameterError, match="must be finite and >= 0"):
         qr.SigmaFilter(threshold, damping)
-    with pytest.raises(qr.UnknownNameError, match="linear, quadratic, smooth"):
+    with pytest.raises(qr.UnknownNameError, match="linear, quadratic, quartic, smooth"):
         qr.SigmaFilter(0.1, 0.1, profile="cubic")
 
 

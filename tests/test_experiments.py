@@ -132,7 +132,7 @@ def test_unknown_task_file_keys_name_the_valid_keys(tmp_path):
         (base + "[release]\nhold_gain = 2.0\n", "hold_gain must be in \\(0, 1\\)"),
         (
             base.replace("cost = 0.01", "cost = 0.01\nlaw = 'ramp'"),
-            "law .ramp. is not one of constant, progress, speed",
+            "law .ramp. is not one of constant, moving",
         ),
     ):
         tuning.write_text(text)
