@@ -50,9 +50,12 @@ CRITERIA = {
 }
 #: the release mechanisms compared on test 2 in release_test2.png: label -> changes to the tuning
 RELEASE_VARIANTS = {
-    "paper: quadratic profile, plain closed loop": {"profile": "quadratic", "release": "none"},
-    "quartic profile, plain closed loop": {"release": "none"},
-    "quartic profile, minimum-jerk hand-over (the tuning)": {},
+    "quadratic α profile (λ_max 16, as before issue 11), closed loop only": {
+        "profile": "quadratic",
+        "release": "none",
+    },
+    "quartic α profile (the tuning's λ_max), closed loop only": {"release": "none"},
+    "quartic α profile, minimum-jerk hand-over (the tuning)": {},
 }
 #: the README section this command rewrites (``--readme``), see :mod:`qpreach.readme`
 README_SECTION = "results"

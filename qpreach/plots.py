@@ -83,9 +83,13 @@ def hand_paths(
             shade = color if studied is None else ("tab:red" if name else "k")
             ax.plot(x, p[:, v], color=shade, lw=2.2 if name else 1.4, label=label if first else None)
             ax.plot([x[0], x[-1]], [p[0, v], p[-1, v]], color=shade, lw=0.8, ls="--", alpha=0.7)
-            text = f"{movement.label} ({name})" if name else movement.label
-            ax.annotate(text, (x[-1], p[-1, v]), fontsize=7, color=shade, xytext=(3, 3),
-                        textcoords="offset points")  # fmt: skip
+            if name:  # named at its middle, where the paper's figures show the studied movement
+                mid = len(x) // 2
+                ax.annotate(f"{name}: {movement.label}", (x[mid], p[mid, v]), fontsize=8, color=shade,
+                            xytext=(0, 8), textcoords="offset points", ha="center")  # fmt: skip
+            else:
+                ax.annotate(movement.label, (x[-1], p[-1, v]), fontsize=7, color=shade, xytext=(3, 3),
+                            textcoords="offset points")  # fmt: skip
             first = False
     ax.set_xlabel(hlabel)
     ax.set_ylabel(vlabel)
@@ -240,7 +244,10 @@ def release_comparison(
     alpha_ax.set(xlabel="t (s)", ylabel="largest α_i", title="filter damping")
     for ax in axes.ravel():
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+    handles, labels = speed_ax.get_legend_handles_labels()
+    handles += sigma_ax.get_legend_handles_labels()[0][-1:]
+    labels += sigma_ax.get_legend_handles_labels()[1][-1:]
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.suptitle(title or "release of what the filter holds back", fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
