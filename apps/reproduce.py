@@ -238,22 +238,16 @@ def checks(report: dict[str, Any]) -> list[dict[str, Any]]:
         lo, hi = CRITERIA[f"{key}_li_band"]
         li = next((m["linearity_index"] for m in studied(exp3) if m["label"] == label), float("nan"))
         add(f"exp 3: paper {name} ({label}), LI (%)", li, lo <= li <= hi, f"{lo:g} to {hi:g}")
-    moving = [m for e in report["experiments"] for m in studied(e)]
-    smooth = [m for m in moving if (m["chord_length"] or 0.0) >= CRITERIA["smooth_min_chord"]]
-    jerk = max(m["dimensionless_jerk"] for m in smooth)
-    limit = CRITERIA["max_dimensionless_jerk"]
-    add("every studied reach ≥ 5 cm: dimensionless jerk (max)", jerk, jerk <= limit, f"<= {limit:g}")
-    change = max(m["max_speed_change"] for m in smooth)
-    limit = CRITERIA["max_speed_change"]
-    add(
-        "every studied reach ≥ 5 cm: 10 ms speed change (max, of the peak)",
-        change,
-        change <= limit,
-        f"<= {limit:g}",
-    )
-    kick = max(m["first_step_joint_speed"] for m in moving)
-    limit = CRITERIA["max_first_step_joint_speed"]
-    add("every studied movement: first-step joint speed (max, rad/s)", kick, kick <= limit, f"<= {limit:g}")
+    from qpreach.criteria import smoothness
+
+    worst = smoothness([m for e in report["experiments"] for m in studied(e)], CRITERIA["smooth_min_chord"])
+    for key, what in (
+        ("dimensionless_jerk", "every studied reach ≥ 5 cm: dimensionless jerk (max)"),
+        ("max_speed_change", "every studied reach ≥ 5 cm: 10 ms speed change (max, of the peak)"),
+        ("first_step_joint_speed", "every studied movement: first-step joint speed (max, rad/s)"),
+    ):
+        limit = CRITERIA["max_" + key.removeprefix("max_")]
+        add(what, worst[key], worst[key] <= limit, f"<= {limit:g}")
     return rows
 
 

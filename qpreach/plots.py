@@ -7,6 +7,7 @@
 - :func:`singular_values`: σ_i and α_i over time with the filter threshold.
 - :func:`sweep_maps`: LI of tests 1 and 2 over the (threshold, max_damping) grid with the tuning marked.
 - :func:`release_comparison`: one movement tracked with several release mechanisms: path, speed, σ and α.
+- :func:`placement_maps`: experiment 3's LI per movement over a slice of table placements.
 """
 
 from __future__ import annotations
@@ -173,40 +174,115 @@ def singular_values(motion: Motion, threshold: float, title: str = "") -> Any:
 
 
 def sweep_maps(
-    grid: dict[str, Any], chosen: tuple[float, float], band: tuple[float, float], straight: float
+    grid: dict[str, Any],
+    chosen: tuple[float, float],
+    band: tuple[float, float],
+    straight: float,
+    max_jerk: float | None = None,
 ) -> Any:
-    """Two heat maps over (max_damping, threshold): test-2 LI with the captured ``band`` contoured, and the
-    largest test-1 LI with the ``straight`` limit contoured; hatched where a reach missed its goal; ★ = tuning."""
+    """Heat maps over (max_damping, threshold): test-2 LI with the captured ``band`` contoured, the largest
+    test-1 LI with the ``straight`` limit contoured and, with ``max_jerk``, test 2's dimensionless jerk with that
+    limit contoured (cross-hatched where a test misses issue 11's smoothness criteria); hatched where a reach
+    missed its goal; ★ = the tuning."""
     plt = _pyplot()
     thresholds, dampings = grid["thresholds"], grid["dampings"]
-    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2), sharey=True)
-    panels = (
-        (axes[0], grid["test2_li"], "test 2: LI (%)", band),
-        (axes[1], grid["test1_max_li"], "test 1: largest LI (%)", (straight,)),
-    )
-    for ax, values, label, levels in panels:
-        mesh = ax.pcolormesh(dampings, thresholds, values, shading="nearest", cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label=label)
+    panels = [
+        (grid["test2_li"], "test 2: LI (%)", band),
+        (grid["test1_max_li"], "test 1: largest LI (%)", (straight,)),
+    ]
+    if max_jerk is not None:
+        panels.append((grid["test2_dimensionless_jerk"], "test 2: dimensionless jerk", (max_jerk,)))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), sharey=True)
+    for ax, (values, label, levels) in zip(axes, panels, strict=True):
+        log = "jerk" in label
+        shown = np.log10(values) if log else values
+        mesh = ax.pcolormesh(dampings, thresholds, shown, shading="nearest", cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label=f"log10 {label}" if log else label)
         if (
             len(thresholds) > 1
             and len(dampings) > 1
             and np.nanmin(values) < max(levels) < np.nanmax(values) * 1.5
         ):
-            contour = ax.contour(
-                dampings, thresholds, values, levels=sorted(levels), colors="w", linewidths=1
-            )
-            ax.clabel(contour, fmt="%g %%", fontsize=7)
-        missed = ~np.asarray(grid["reached"])
-        if missed.any():
-            ax.contourf(
-                dampings, thresholds, missed.astype(float), levels=[0.5, 1.5], colors="none", hatches=["//"]
-            )
+            lines = np.log10(sorted(levels)) if log else sorted(levels)
+            contour = ax.contour(dampings, thresholds, shown, levels=lines, colors="w", linewidths=1)
+            ax.clabel(contour, fmt=(lambda v: f"{10**v:g}") if log else "%g %%", fontsize=7)
+        for mask, hatch in (
+            (~np.asarray(grid["reached"]), "//"),
+            (~np.asarray(grid.get("smooth", True)), "xx"),
+        ):
+            if np.any(mask) and (hatch == "//" or log):
+                ax.contourf(
+                    dampings,
+                    thresholds,
+                    mask.astype(float),
+                    levels=[0.5, 1.5],
+                    colors="none",
+                    hatches=[hatch],
+                )
         ax.plot(chosen[1], chosen[0], marker="*", color="r", markersize=14, label="the tuning")
         ax.set_xscale("log")
         ax.set_xlabel("max_damping λ_max")
         ax.set_title(label, fontsize=10)
     axes[0].set_ylabel("threshold ε")
     axes[0].legend(fontsize=8, loc="lower right")
+    return fig
+
+
+#: axis labels of the placement maps (world frame of the seated human, origin at the mid-hip point)
+PLACEMENT_AXES = {
+    "distance": "x, forward of the hip centres",
+    "lateral": "y (negative: right of the midline)",
+    "height": "z, above the hip centres",
+}
+
+
+def placement_maps(grid: dict[str, Any]) -> Any:
+    """Experiment 3 over a slice of table placements (:func:`qpreach.apps.sweep.placement_grid`): one LI map
+    per studied movement (the paper's 3.1 and 3.2 with their bands contoured), hatched where a goal was missed,
+    and a map of the placements that meet every criterion; ★ = the task file's placement."""
+    plt = _pyplot()
+    first, second = 100 * np.asarray(grid["first"]), 100 * np.asarray(grid["second"])
+    labels, studied = grid["movements"], grid["studied"]
+    count = len(labels) + 1
+    columns = 4
+    rows = -(-count // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.6 * columns, 3.2 * rows), sharex=True, sharey=True)
+    axes = np.atleast_1d(axes).ravel()
+    missed = ~np.asarray(grid["reached"])
+    name1, name2 = grid["axes"]
+    star = (100 * grid["chosen"][1], 100 * grid["chosen"][0])
+    for k, label in enumerate(labels):
+        ax = axes[k]
+        values = grid["linearity_index"][:, :, k]
+        mesh = ax.pcolormesh(second, first, values, shading="nearest", cmap="viridis", vmin=0.0)
+        fig.colorbar(mesh, ax=ax, label="LI (%)")
+        name = studied.get(label)
+        if name and len(first) > 1 and len(second) > 1:
+            levels = [v for v in grid["bands"][label] if np.nanmin(values) < v < np.nanmax(values)]
+            if levels:
+                contour = ax.contour(second, first, values, levels=levels, colors="w", linewidths=1)
+                ax.clabel(contour, fmt="%g %%", fontsize=7)
+        if missed.any():
+            ax.contourf(second, first, missed.astype(float), levels=[0.5, 1.5], colors="none", hatches=["//"])
+        ax.plot(*star, marker="*", color="r", markersize=12)
+        ax.set_title(
+            f"{label}" + (f" (paper {name})" if name else ""), fontsize=9, color="tab:red" if name else "k"
+        )
+    ax = axes[len(labels)]
+    ax.pcolormesh(second, first, np.asarray(grid["acceptable"], dtype=float), shading="nearest", cmap="Greens",
+                  vmin=0.0, vmax=1.0)  # fmt: skip
+    ax.plot(*star, marker="*", color="r", markersize=12)
+    ax.set_title("every criterion met (green)", fontsize=9)
+    for ax in axes[count:]:
+        ax.set_visible(False)
+    for ax in axes[(rows - 1) * columns :]:
+        ax.set_xlabel(f"E {PLACEMENT_AXES[name2]} (cm)")
+    for ax in axes[::columns]:
+        ax.set_ylabel(f"E {PLACEMENT_AXES[name1]} (cm)")
+    fig.suptitle(
+        "experiment 3 over the table placement (hatched: a goal missed; ★ the task file's)", fontsize=11
+    )
+    fig.tight_layout()
     return fig
 
 
