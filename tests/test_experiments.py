@@ -1,7 +1,5 @@
-"""The paper's experiments at a coarse rate (50 Hz), with the single shipped tuning (issue: reproduction).
-
-The full-rate run is ``qpreach reproduce``; the tracking is rate-independent, so the properties hold here too.
-"""
+"""The paper's experiments at their task files' rate (100 Hz), with the single shipped tuning (issues: the
+reproduction; 11, human-like motion: smoothness, rest to rest, the paper's experiment-3 curvature)."""
 
 from __future__ import annotations
 
@@ -13,11 +11,14 @@ import pytest
 import qpreach as qr
 from qpreach.experiment import available_experiments, load_experiment, load_tuning, run_experiment
 
-RATE = 50.0
+RATE = None  # each task file's rate, the one `qpreach reproduce` runs at
 PAPER_TEST2_BAND = (
     13.65,
     22.47,
 )  # captured LI range of the paper's test 2 (paper section II.D)
+#: issue 11: as smooth as captured reaches (the kinesis upper quartile of dimensionless jerk, measured there
+#: with central differences), no 10 ms speed change above 10 % of the peak, joints at rest when a reach starts
+MAX_JERK, MAX_SPEED_CHANGE, MAX_FIRST_STEP_SPEED, MIN_CHORD = 150.0, 0.10, 0.5, 0.05
 
 
 @pytest.fixture(scope="module")
@@ -157,3 +158,68 @@ def test_user_task_file_runs(tmp_path):
     assert result.movements[0].movement.approach and not result.movements[1].movement.approach
     end = result.motion.positions("right_hand")[-1]
     np.testing.assert_allclose(end, [0.35, 0.0, 0.28], atol=1e-3)
+
+
+def test_reaches_are_as_smooth_as_captured_ones_and_start_at_rest(results):
+    for name in ("test1", "test2", "exp2", "exp3"):
+        for m in results[name].studied():
+            label = (name, m.movement.label)
+            assert m.metrics["first_step_joint_speed"] <= MAX_FIRST_STEP_SPEED, label
+            if m.metrics["chord_length"] >= MIN_CHORD:
+                assert m.metrics["dimensionless_jerk"] <= MAX_JERK, label
+                assert m.metrics["max_speed_change"] <= MAX_SPEED_CHANGE, label
+                assert m.metrics["sparc"] < -1.3, label  # minimum jerk: −1.40
+    # without the filter, test 2 follows minimum jerk (√360 ≈ 19)
+    (plain,) = results["test2_unfiltered"].studied()
+    assert plain.metrics["dimensionless_jerk"] == pytest.approx(np.sqrt(360.0), rel=0.05)
+
+
+def test_experiment3_has_the_papers_two_kinds_of_movement(results):
+    exp3 = results["exp3"]
+    assert exp3.experiment.studied == {"C→E": "3.1", "D→F": "3.2"}
+    assert exp3.motion.meta["paper_movements"] == exp3.experiment.studied
+    li = {m.movement.label: m.metrics["linearity_index"] for m in exp3.studied()}
+    assert 1.0 <= li["C→E"] <= 3.0  # the paper's simulated 3.1: 1.97 %
+    assert 3.5 <= li["D→F"] <= 8.0  # its 3.2: 5.32 %
+    assert all(m.movement.reached and m.metrics["dr_max"] <= 0.05 for m in exp3.studied())
+
+
+def test_test2_hands_over_once_and_without_it_jolts(results):
+    """The hand-over happens once, when the stretched arm's held direction lets go; the same tuning without it
+    releases the accumulated lag at once: the speed jumps within 10 ms (the issue's third of the peak)."""
+    assert [h["movement"] for h in results["test2"].motion.meta["handovers"]] == ["front"]
+    tuning = results["test2"].tuning
+    plain = run_experiment(
+        "test2", tuning._replace(release=tuning.release._replace(mechanism="none")), rate=RATE
+    )
+    assert plain.motion.meta["handovers"] == []
+    (jolt,) = plain.studied()
+    assert jolt.metrics["max_speed_change"] > 2 * MAX_SPEED_CHANGE
+    assert jolt.metrics["dimensionless_jerk"] > 5 * MAX_JERK
+
+
+def test_a_fixed_posture_reference_kicks_the_joints(results):
+    """The paper's fixed posture reference pulls test 2's forearm toward `rest` at full stiffness from the
+    first step (5.6 rad/s in the issue); the moving reference starts at the joints' own configuration."""
+    tuning = results["test2"].tuning
+    fixed = run_experiment("test2", tuning._replace(posture_law="constant"), rate=RATE)
+    assert fixed.studied()[0].metrics["first_step_joint_speed"] > 10 * MAX_FIRST_STEP_SPEED
+    assert results["test2"].studied()[0].metrics["first_step_joint_speed"] < 0.1 * MAX_FIRST_STEP_SPEED
+
+
+def test_alpha_squared_from_max_damping_squared_matters(results, monkeypatch):
+    """Issue 11, item 6: were α² computed from λ_max instead of λ_max², test 2 would leave the captured band
+    (λ_max = 130: the hold would pass 10 % instead of 0.1 % of the request), and the recorded α would differ
+    from λ_max (1 − σ/ε)² (the quartic profile) computed here from the recorded σ."""
+    motion, flt = results["test2"].motion, results["test2"].tuning.filter
+    x = np.minimum(motion.sigma / flt.threshold, 1.0)
+    np.testing.assert_allclose(motion.alpha, flt.max_damping * (1.0 - x) ** 2, rtol=1e-9, atol=1e-12)
+
+    def from_max_damping(self, sigma):
+        x = np.minimum(np.asarray(sigma, dtype=float) / self.threshold, 1.0)
+        return self.max_damping * (1.0 - x) ** 4
+
+    monkeypatch.setattr(qr.SigmaFilter, "alpha_squared", from_max_damping)
+    (wrong,) = run_experiment("test2", results["test2"].tuning, rate=RATE).studied()
+    lo, hi = PAPER_TEST2_BAND
+    assert not lo <= wrong.metrics["linearity_index"] <= hi

@@ -38,7 +38,8 @@ def test_exit_status_and_files(run):
     assert code == 0
     for name in ("test1", "test2", "exp2", "exp3", "test2_unfiltered"):
         assert (out / f"{name}.npz").is_file()
-    for figure in ("paths_test1", "paths_test2", "paths_exp3", "speed_test1", "rotation_exp2", "sigma_test2"):
+    for figure in ("paths_test1", "paths_test2", "paths_exp3", "speed_test1", "speed_exp3", "rotation_exp2",
+                   "sigma_test2", "release_test2"):  # fmt: skip
         data = (out / f"{figure}.png").read_bytes()
         assert data.startswith(b"\x89PNG") and len(data) > 10_000
 
@@ -118,6 +119,23 @@ def test_every_motion_records_the_one_shipped_tuning(run):
         )  # two wrist joints, one forearm, per arm
 
 
+def test_table_sets_the_paper_and_the_captured_reaches_beside_the_simulated(run):
+    """The paper's 3.1 and 3.2 beside the movements that play them, the kinesis distribution beside all."""
+    from qpreach.apps.reproduce import format_table
+
+    _, out, _, _ = run
+    report = json.loads((out / "results.json").read_text())
+    table = format_table(report)
+    assert "LI 18.13 [13.65, 22.47]" in table and "E90→E0" in table
+    # the paper's 3.1 and 3.2 beside the movements that play them, the captured distribution beside all
+    assert "C→E (paper 3.1)" in table and "LI 1.97, dr 0.027" in table and "D→F (paper 3.2)" in table
+    k = report["kinesis"]
+    assert k["reaches"] == 45
+    assert f"{k['dimensionless_jerk']['median']:.0f} [{k['dimensionless_jerk']['q1']:.0f}" in table
+    names = [c["check"] for c in report["checks"]]
+    assert any("dimensionless jerk" in n for n in names) and any("first-step joint speed" in n for n in names)
+
+
 def test_bad_input_is_one_line_and_status_2(tmp_path, capsys):
     assert main(["reproduce", "--no-viewer", "--rate", "-3", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -136,7 +154,30 @@ def test_sweep_grid_maps_the_tuning():
     from qpreach.sweep import sweep_grid
 
     tuning = load_tuning()
-    grid = sweep_grid(tuning, np.array([0.0, tuning.filter.threshold]), np.array([tuning.filter.max_damping]))
+    from qpreach.apps.reproduce import CRITERIA
+
+    grid = sweep_grid(
+        tuning, np.array([0.0, tuning.filter.threshold]), np.array([tuning.filter.max_damping]), CRITERIA
+    )
     assert grid["test2_li"][0, 0] < 2.0
     assert 13.65 <= grid["test2_li"][1, 0] <= 22.47
     assert (grid["test1_max_li"] < 5.0).all() and grid["reached"].all()
+    assert grid["smooth"].all() and (grid["test2_dimensionless_jerk"] <= 150.0).all()
+
+
+def test_placement_map_marks_the_task_file_placement():
+    """At the task file's placement every criterion holds; 4 cm farther from the body the lateral sweep D→F no
+    longer passes through the filtered region near the trunk and comes out nearly straight."""
+    import numpy as np
+
+    from qpreach.apps.reproduce import CRITERIA
+    from qpreach.experiment import load_tuning
+    from qpreach.sweep import placement_grid
+
+    grid = placement_grid(
+        load_tuning(), ("distance", np.array([0.0, 0.04])), ("lateral", np.array([0.0])), CRITERIA
+    )
+    assert grid["acceptable"][:, 0].tolist() == [True, False]
+    assert grid["reached"].all()
+    d_f = grid["movements"].index("D→F")
+    assert grid["linearity_index"][0, 0, d_f] >= 3.5 > grid["linearity_index"][1, 0, d_f]
