@@ -420,5 +420,9 @@ def results_markdown(report: dict[str, Any], out: Path, relative_to: Path) -> st
     for name in report["figures"]:
         lines.append(f"![{name[:-4]}]({prefix / name})")
     if "sweep" in report:
-        lines += ["", report["sweep"]["summary"], "", f"![sweep]({prefix / report['sweep']['figure']})"]
+        sweep = report["sweep"]
+        lines += ["", sweep["summary"], "", f"![sweep]({prefix / sweep['figure']})"]
+        if "placement" in sweep:
+            lines += ["", sweep["placement"]["summary"], ""]
+            lines += [f"![{name[:-4]}]({prefix / name})" for name in sweep["placement"]["figures"]]
     return "\n".join(lines) + "\n"
