@@ -223,3 +223,16 @@ def test_alpha_squared_from_max_damping_squared_matters(results, monkeypatch):
     (wrong,) = run_experiment("test2", results["test2"].tuning, rate=RATE).studied()
     lo, hi = PAPER_TEST2_BAND
     assert not lo <= wrong.metrics["linearity_index"] <= hi
+
+
+def test_test2_with_the_hand_over_does_not_depend_on_the_rate(results):
+    """The tuning's tracking at 50, 100 and 200 Hz: the same path (LI within 0.5 point) and every rate as smooth
+    as captured reaches (README "The step": LI 14.55 / 14.63 / 14.70 %)."""
+    values = []
+    for rate in (50.0, 100.0, 200.0):
+        (m,) = run_experiment("test2", results["test2"].tuning, rate=rate).studied()
+        values.append(m.metrics["linearity_index"])
+        assert (
+            m.metrics["dimensionless_jerk"] <= MAX_JERK and m.metrics["max_speed_change"] <= MAX_SPEED_CHANGE
+        )
+    assert max(values) - min(values) < 0.5

@@ -182,3 +182,36 @@ def test_step_reports_velocity_and_errors_in_si_units(human):
         share * np.r_[2.0 * step.task_error[0, :3], 0.3 * step.task_error[0, 3:]],
         rtol=1e-12,
     )
+
+
+def test_moving_posture_reference_starts_at_rest_and_is_restored(human):
+    """From `arm_stretched` the wrist and forearm are far from `rest`: a stiff pull toward the fixed reference
+    turns them fast in the first step; the reference moving with the reach does not, and is put back."""
+    from qpreach.release import Release
+
+    q0 = human.posture("arm_stretched")
+    goal = pin.SE3(np.eye(3), np.array([0.40, -0.25, 0.35]))
+    gains = np.full(human.nv, 2.0)  # 1/s, the tuning's, and its 40 /s on the forearm
+    gains[human.model.idx_vs[human.model.getJointId("right_forearm_pronation")]] = 40.0
+    speeds = {}
+    for law in ("constant", "moving"):
+        posture = qr.PostureTask(human.q_rest, gain=gains)
+        ik = qr.IK(human, qr.FrameTask("right_hand"), posture=posture)
+        motion = track(ik, q0, reach("front", goal, 1.2), rate=100.0, feedback_gain=10.0, posture_law=law,
+                       release=Release("handover"))  # fmt: skip
+        speeds[law] = np.abs(np.diff(motion.q[:2], axis=0)).max() * 100.0
+        np.testing.assert_array_equal(posture.q_ref, human.q_rest)  # no hidden change
+        assert motion.meta["posture_law"] == law and motion.movements[0].reached
+    assert speeds["constant"] > 2.0 and speeds["moving"] < 0.05
+
+
+def test_bad_release_and_posture_law(human):
+    from qpreach.exceptions import UnknownNameError
+    from qpreach.release import Release
+
+    ik = hand_ik(human)
+    goal = frame_pose(human, human.q_rest, "right_hand")
+    with pytest.raises(UnknownNameError, match="constant, moving"):
+        track(ik, human.q_rest, reach("r", goal, 0.5), posture_law="ramp")
+    with pytest.raises(UnknownNameError, match="handover, none"):
+        track(ik, human.q_rest, reach("r", goal, 0.5), release=Release("sometimes"))
