@@ -131,14 +131,15 @@ def track(
         raise UnknownNameError("posture law", posture_law, POSTURE_LAWS)
     tasks = {task.frame: task for task in ik.tasks}
     saved = [(task, task.target) for task in ik.tasks]
-    posture_ref = None if ik.posture is None else ik.posture.q_ref
+    moving = posture_law == "moving" and ik.posture is not None
+    posture_ref = ik.posture.q_ref if moving else None
     try:
         return _track(ik, q0, reaches, tasks, rate, settle, (position_tolerance, orientation_tolerance), progress,
-                      feedback_gain, release, posture_law if ik.posture is not None else "constant")  # fmt: skip
+                      feedback_gain, release, "moving" if moving else "constant")  # fmt: skip
     finally:
         for task, target in saved:
             task.target = target
-        if ik.posture is not None:
+        if moving:  # the reference moved with each reach: put the caller's back
             ik.posture.q_ref = posture_ref
 
 
@@ -233,8 +234,8 @@ def _track(
             k += 1
             qs[k] = q
             for frame, task in tasks.items():  # the reference at this sample, not the step's aim
-                held = frame not in refs
-                targets[frame][k] = (task.target if held else refs[frame].pose((i + 1) * dt)).homogeneous
+                idle = frame not in refs
+                targets[frame][k] = (task.target if idle else refs[frame].pose((i + 1) * dt)).homogeneous
             bar.update(1)
         bar.update(n_move + n_settle - (k - start))
         movements.append(_finish(plan, (start, start + n_move, k), refs, tasks, q, pose, tolerances))

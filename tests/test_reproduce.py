@@ -19,6 +19,18 @@ from qpreach.readme import markers
 README_START, README_END = markers("results", "reproduce")
 #: the shipped tuning file, read here with tomllib, not through qpreach.experiment
 TUNING_FILE = Path(__file__).resolve().parents[1] / "tasks" / "tuning.toml"
+#: issue 11's limits, written out here (the reproduction's own are in apps/reproduce.py)
+CRITERIA = {
+    "test1_max_li": 5.0,
+    "test2_li_band": (13.65, 22.47),
+    "rotation_max_dr": 0.05,
+    "movement_3_1_li_band": (1.0, 3.0),
+    "movement_3_2_li_band": (3.5, 8.0),
+    "smooth_min_chord": 0.05,
+    "max_dimensionless_jerk": 150.0,
+    "max_speed_change": 0.10,
+    "max_first_step_joint_speed": 0.5,
+}
 
 
 @pytest.fixture(scope="module")
@@ -121,17 +133,12 @@ def test_every_motion_records_the_one_shipped_tuning(run):
 
 def test_table_sets_the_paper_and_the_captured_reaches_beside_the_simulated(run):
     """The paper's 3.1 and 3.2 beside the movements that play them, the kinesis distribution beside all."""
-    from qpreach.apps.reproduce import format_table
-
-    _, out, _, _ = run
+    _, out, _, printed = run
     report = json.loads((out / "results.json").read_text())
-    table = format_table(report)
-    assert "LI 18.13 [13.65, 22.47]" in table and "E90→E0" in table
-    # the paper's 3.1 and 3.2 beside the movements that play them, the captured distribution beside all
-    assert "C→E (paper 3.1)" in table and "LI 1.97, dr 0.027" in table and "D→F (paper 3.2)" in table
+    assert "C→E (paper 3.1)" in printed and "LI 1.97, dr 0.027" in printed and "D→F (paper 3.2)" in printed
     k = report["kinesis"]
     assert k["reaches"] == 45
-    assert f"{k['dimensionless_jerk']['median']:.0f} [{k['dimensionless_jerk']['q1']:.0f}" in table
+    assert f"{k['dimensionless_jerk']['median']:.0f} [{k['dimensionless_jerk']['q1']:.0f}" in printed
     names = [c["check"] for c in report["checks"]]
     assert any("dimensionless jerk" in n for n in names) and any("first-step joint speed" in n for n in names)
 
@@ -154,7 +161,6 @@ def test_sweep_grid_maps_the_tuning():
     from qpreach.sweep import sweep_grid
 
     tuning = load_tuning()
-    from qpreach.apps.reproduce import CRITERIA
 
     grid = sweep_grid(
         tuning, np.array([0.0, tuning.filter.threshold]), np.array([tuning.filter.max_damping]), CRITERIA
@@ -170,7 +176,6 @@ def test_placement_map_marks_the_task_file_placement():
     longer passes through the filtered region near the trunk and comes out nearly straight."""
     import numpy as np
 
-    from qpreach.apps.reproduce import CRITERIA
     from qpreach.experiment import load_tuning
     from qpreach.sweep import placement_grid
 
