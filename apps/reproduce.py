@@ -404,7 +404,9 @@ def results_markdown(report: dict[str, Any], out: Path, relative_to: Path) -> st
         f"max_damping λ_max = {t['max_damping']:g} ({t['profile']} profile), length scale "
         f"{t['length_scale']:g} m/rad, feedback gain {t['feedback_gain']:g} /s, posture {t['posture_gain']:g} /s"
         + "".join(f", `{k}` {v:g} /s" for k, v in t["joint_posture_gains"].items())
-        + f" (cost {t['posture_cost']:g}), {t['metric']} metric. Control rate: each task file's (100 Hz). "
+        + f" (cost {t['posture_cost']:g}, reference {t['posture_law']}), release {t['release']['mechanism']}"
+        f" (hold below {t['release']['hold_gain']:g} of the request), {t['metric']} metric."
+        " Control rate: each task file's (100 Hz). "
         f"Run time of the whole reproduction: {report['elapsed_s']:.1f} s.",
         "",
         "| " + " | ".join(HEADER) + " |",
