@@ -21,21 +21,29 @@ Everything is computed from the small m×m matrix ``G = J W⁻¹ Jᵀ = U Σ² U
 using ``L Ṽ_m A² Ṽ_mᵀ Lᵀ = JᵀU diag(α²/σ²) UᵀJ`` and ``N = W − Jᵀ G⁻¹ J``. If the closed-form step already satisfies
 every bound it is the QP's optimum and the solver is skipped.
 
+When it leaves the box, the QP is the H-norm projection of the closed form ``x₀`` on the box (``g = −H x₀``):
+:func:`qpreach.active_set.settle` guesses the active set (the last step's, and the bounds ``x₀`` crosses), solves
+for it through columns of ``H⁻¹ = W⁻¹/c_p + P diag((1/(σ² + α²) − 1/c_p)/σ²) Pᵀ``, ``P = W⁻¹JᵀU`` (no n×n
+matrix is formed) and accepts the answer on the KKT conditions; only when that fails is H formed and the backend
+called (daqp directly, warm-started from the guess).
+
 :meth:`IK.step` runs named stages, each a method: the task rows (kinematics and errors), the posture term, the
 metric, the spectrum (eigen-decomposition and filter, :mod:`qpreach.spectrum`), the closed form, the bounds
 (:class:`~qpreach.qp.Box` and optional :class:`~qpreach.qp.Inequalities`), then, only when the closed form leaves
-them, the objective (:class:`~qpreach.qp.Objective`) and the solve.
+them, the structure (``H⁻¹`` columns and products) and the active-set fast path, and only when that does not
+settle it, the objective (:class:`~qpreach.qp.Objective`) and the solve.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from .active_set import MAX_ITERATIONS, settle
 from .exceptions import InvalidParameterError, UnknownNameError
 from .filter import NO_FILTER, SigmaFilter
 from .limits import JointLimits
@@ -67,7 +75,8 @@ class Step(NamedTuple):
         alpha: filter damping α_i of each singular value, shape ``(m,)``.
         active: which joints sit on a bound at the solution, shape ``(nv,)`` bool.
         outside: which joints started outside their position range (the step moves them back), ``(nv,)``.
-        solver: the qpsolvers backend that solved the QP, or ``"closed_form"`` when no bound was active.
+        solver: ``"closed_form"`` when no bound was active; ``"active_set"`` when the QP's optimum came from its
+            structure (:mod:`qpreach.active_set`); else the backend that solved the QP.
         status: ``"closed_form"``, ``"optimal"``, or ``"recovering"`` when a joint started outside its range.
         weighted_error: the right-hand side ``e`` of the task rows before the step, shape ``(m,)`` (rows in
             stacking order, in m: costs applied and scaled by each task's fraction ``1 − exp(−k dt)``).
@@ -118,9 +127,13 @@ class IK:
         filter: the α(σ) filter; ``None`` disables filtering (weighted pseudo-inverse).
         metric: ``"inertia"`` for ``W = M(q)·n/tr M(q)``, ``"identity"`` for ``W = I``.
         solver: qpsolvers backend name (see :func:`qpreach.solvers.installed`); ``None`` picks the default.
-        shortcut: skip the solver when the closed-form step satisfies every bound (same optimum).
+        shortcut: skip the backend when the closed-form step satisfies every bound, or when the active-set fast path
+            settles the box QP (both give the QP's optimum); ``False`` sends every step to the backend.
         solver_options: extra keyword arguments for the backend.
     """
+
+    #: Rounds of active-set correction the fast path may take before the backend solves the QP (0: never).
+    active_set_iterations: int = MAX_ITERATIONS
 
     def __init__(
         self,
@@ -184,6 +197,9 @@ class IK:
         self._strict_lower = np.tril(np.ones((robot.nv, robot.nv), dtype=bool), -1)
         self._last_dq: np.ndarray | None = None
         self._checked_q_ref: np.ndarray | None = None
+        # the last step's active set, coordinate -> at its upper bound (warm start of the next QP), and solution;
+        # empty after a closed-form step
+        self._guess: dict[int, bool] = {}
 
     @property
     def filter(self) -> SigmaFilter:
@@ -220,15 +236,31 @@ class IK:
             and upper.min() >= 0.0
             and (rows is None or rows.contains(dq))
         ):
+            self._guess, self._last_dq = {}, dq
             return self._result(q, dq, dt, spec, None, None, "closed_form", "closed_form")
         outside = self.limits.clip_outside(lower, upper, dt)  # in place
-        box = Box(lower, upper)
-        objective = self._objective(J, e, z, c_p, M, scale, spec)
-        # the solution is at most the unconstrained step and at most the widest bound
-        scale = min(np.abs(dq).max(), self.limits.velocity_max * dt)
-        dq = self._solve(objective, box, rows, scale)
         status = "recovering" if outside.any() else "optimal"
-        return self._result(q, dq, dt, spec, box, outside, self.solver, status)
+        if self.shortcut and rows is None:
+            columns, product, inverse = self._structure(M, scale, J, WiJt, spec, c_p)
+            settled = settle(
+                dq, lower, upper, columns, self._guess, self.active_set_iterations, refine=(product, inverse)
+            )
+            if settled is not None:
+                self._guess = dict.fromkeys(settled.lower, False) | dict.fromkeys(settled.upper, True)
+                self._last_dq = settled.x
+                active = self._false_nv.copy()
+                active[list(self._guess)] = True
+                return self._result(q, settled.x, dt, spec, active, outside, "active_set", status)
+        box = Box(lower, upper)
+        objective = self._objective(dq, c_p, M, scale, J, spec)
+        # the solution is at most the unconstrained step and at most the widest bound
+        magnitude = min(np.abs(dq).max(), self.limits.velocity_max * dt)
+        dq = self._solve(objective, box, rows, magnitude)
+        tol = 1e-9 * (upper - lower) + 1e-15
+        at_lower, at_upper = dq - lower <= tol, upper - dq <= tol
+        self._guess = dict.fromkeys(np.flatnonzero(at_lower).tolist(), False)
+        self._guess.update((a, True) for a in np.flatnonzero(at_upper & ~at_lower).tolist())
+        return self._result(q, dq, dt, spec, at_lower | at_upper, outside, self.solver, status)
 
     # -- stages ---------------------------------------------------------------------------------------------
 
@@ -302,29 +334,90 @@ class IK:
         """General inequality rows ``A dq ≤ b`` beside the box (none yet: the hook for distance constraints)."""
         return None
 
+    def _structure(
+        self, M: np.ndarray | None, scale: float, J: np.ndarray, WiJt: np.ndarray, spec: Spectrum, c_p: float
+    ) -> tuple[
+        Callable[[list[int]], np.ndarray],
+        Callable[[np.ndarray], np.ndarray],
+        Callable[[np.ndarray], np.ndarray],
+    ]:
+        """``columns(index) = H⁻¹[:, index]``, ``v ↦ H v`` and ``v ↦ H⁻¹ v`` from the step's factorisation, without
+        forming H (DESIGN.md, "The QP path").
+
+        ``H = L Ṽ diag(σ² + α², c_p, …, c_p) Ṽᵀ Lᵀ = c_p W + Jᵀ U diag(1 + (α² − c_p)/σ²) Uᵀ J``, so
+        ``H⁻¹ = W⁻¹/c_p + P diag((1/(σ² + α²) − 1/c_p)/σ²) Pᵀ`` with ``P = W⁻¹JᵀU`` (``L⁻ᵀṼ_m = P Σ⁻¹``); kernel
+        directions (``1/σ² = 0``) add nothing, as in H.
+        """
+        U = spec.U
+        P = WiJt @ U
+        coef = (spec.f_inv - 1.0 / c_p) * spec.g_inv
+        K = (U * (1.0 + (spec.alpha2 - c_p) * spec.g_inv)) @ U.T
+        n, model, data, mimic = self.robot.nv, self.robot.model, self.robot.data, self.robot.mimic
+        W = None if M is None else np.where(self._strict_lower, M.T, M)  # crba fills the upper triangle
+        inverse_scale = 1.0 / (c_p * scale)
+        cache: dict[int, np.ndarray] = {}  # the rounds of one step ask again for the columns they had
+
+        def solve_metric(rhs: np.ndarray) -> np.ndarray:  # W⁻¹ rhs · scale (one vector, or columns)
+            if M is None:
+                return rhs
+            if mimic:  # dense M: one solve for every column
+                return self.robot.solve_mass(M, rhs)
+            if rhs.ndim == 1:  # Pinocchio's sparse factor of M, computed by the metric stage
+                return pin.cholesky.solve(model, data, rhs)
+            return np.stack([pin.cholesky.solve(model, data, column) for column in rhs.T], axis=1)
+
+        def columns(index: list[int]) -> np.ndarray:
+            new = [a for a in index if a not in cache]
+            if new:
+                unit = np.zeros((n, len(new)))
+                unit[new, range(len(new))] = 1.0
+                C = P @ (coef[:, None] * P[new].T)
+                C += (inverse_scale if M is not None else 1.0 / c_p) * solve_metric(unit)
+                if new == index:
+                    cache.update(zip(new, C.T, strict=True))
+                    return C
+                cache.update(zip(new, C.T, strict=True))
+            return np.stack([cache[a] for a in index], axis=1)
+
+        def product(v: np.ndarray) -> np.ndarray:  # H v = c_p W v + Jᵀ K J v
+            Hv = J.T @ (K @ (J @ v))
+            Hv += (c_p * v) if W is None else (c_p * scale) * (W @ v)
+            return Hv
+
+        def inverse(v: np.ndarray) -> np.ndarray:  # H⁻¹ v
+            Hiv = P @ (coef * (P.T @ v))
+            Hiv += (v / c_p) if M is None else inverse_scale * solve_metric(v)
+            return Hiv
+
+        return columns, product, inverse
+
     def _objective(
         self,
-        J: np.ndarray,
-        e: np.ndarray,
-        z: np.ndarray,
+        x0: np.ndarray,
         c_p: float,
         M: np.ndarray | None,
         scale: float,
+        J: np.ndarray,
         spec: Spectrum,
     ) -> Objective:
-        """``H = c_p W + Bᵀ diag(1 + (α² − c_p)/σ²) B``, ``g = −Bᵀ(Uᵀe − c_p Σ⁻² B z) − c_p W z``, ``B = UᵀJ``."""
-        W = self._metric_matrix(M, scale)
-        U, g_inv = spec.U, spec.g_inv
-        B = U.T @ J
-        H = B.T @ ((1.0 + (spec.alpha2 - c_p) * g_inv)[:, None] * B)
-        H += c_p * W
+        """``H = c_p W + Jᵀ U diag(1 + (α² − c_p)/σ²) Uᵀ J`` and ``g = −H x₀`` (x₀ the closed form, the unconstrained
+        optimum: DESIGN.md's ``g = −Jᵀe − c_p N z`` to rounding)."""
+        U = spec.U
+        K = (U * (1.0 + (spec.alpha2 - c_p) * spec.g_inv)) @ U.T  # m×m
+        H = (J.T @ K) @ J
+        if M is None:
+            H[np.diag_indices_from(H)] += c_p
+        else:
+            H += (c_p * scale) * np.where(self._strict_lower, M.T, M)
         H += H.T  # symmetric to the last bit, as some backends assume
         H *= 0.5
-        g = -B.T @ (U.T @ e - c_p * (g_inv * (B @ z))) - c_p * (W @ z)
-        return Objective(H, g)
+        return Objective(H, -(H @ x0))
 
-    def _solve(self, objective: Objective, box: Box, rows: Inequalities | None, scale: float) -> np.ndarray:
-        """The QP's solution through the backend, warm-started from the last QP solution."""
+    def _solve(
+        self, objective: Objective, box: Box, rows: Inequalities | None, magnitude: float
+    ) -> np.ndarray:
+        """The QP's solution through the backend, warm-started from the last step: daqp from its active set, the
+        other warm-starting backends from its solution."""
         dq = solve_qp(
             objective,
             box,
@@ -332,7 +425,8 @@ class IK:
             rows=rows,
             initvals=self._last_dq,
             options=self.solver_options,
-            scale=scale,
+            scale=magnitude,
+            active=self._guess,
         )
         self._last_dq = dq
         return dq
@@ -343,24 +437,19 @@ class IK:
         dq: np.ndarray,
         dt: float,
         spec: Spectrum,
-        box: Box | None,
+        active: np.ndarray | None,
         outside: np.ndarray | None,
         solver: str,
         status: str,
     ) -> Step:
-        """The :class:`Step` record; ``box`` ``None`` for the closed form (no bound binds there)."""
-        if box is None:
-            active = self._false_nv.copy()
-        else:
-            tol = 1e-9 * (box.upper - box.lower) + 1e-15
-            active = (dq - box.lower <= tol) | (box.upper - dq <= tol)
+        """The :class:`Step` record; ``active`` ``None`` for the closed form (no bound binds there)."""
         return Step(
             dq=dq,
             velocity=dq * (1.0 / dt),
             q=pin.integrate(self.robot.model, q, dq),
             sigma=spec.sigma,
             alpha=np.sqrt(spec.alpha2) if spec.filtered else self._zeros_m.copy(),
-            active=active,
+            active=self._false_nv.copy() if active is None else active,
             outside=self._false_nv.copy() if outside is None else outside,
             solver=solver,
             status=status,
@@ -376,14 +465,6 @@ class IK:
             raise InvalidParameterError(
                 f"posture gain has {np.size(gain)} values; robot {robot.name!r} has nv={robot.nv}"
             )
-
-    def _metric_matrix(self, M: np.ndarray | None, scale: float) -> np.ndarray:
-        """The metric W (n×n): ``scale·M`` from ``crba``'s upper triangle, or I."""
-        if M is None:
-            return np.eye(self.robot.nv)
-        W = np.where(self._strict_lower, M.T, M)
-        W *= scale
-        return W
 
     def linearize(self, q: np.ndarray, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Copies of the stacked weighted task Jacobian ``J`` (m×nv) and error ``e`` (m) at ``q``.

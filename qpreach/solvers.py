@@ -9,6 +9,7 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
+import daqp
 import numpy as np
 import qpsolvers
 import scipy.sparse as sp
@@ -16,13 +17,24 @@ import scipy.sparse as sp
 from .exceptions import SolverFailure, UnknownSolverError
 from .qp import Box, Inequalities, Objective
 
-__all__ = ["OPTIONS", "PREFERRED", "WARM_START", "check_solver", "default_solver", "installed", "solve_qp"]
+__all__ = [
+    "DAQP_EXIT_FLAGS",
+    "OPTIONS",
+    "PREFERRED",
+    "WARM_START",
+    "check_solver",
+    "default_solver",
+    "installed",
+    "solve_daqp",
+    "solve_qp",
+]
 
 #: Preference order of the default solver (``qpreach bench`` measures it: daqp is the fastest here).
 PREFERRED = ("daqp", "proxqp", "quadprog", "piqp", "osqp")
 
 #: Options that make each backend solve to about 1e-9, so that all of them agree on the step.
 OPTIONS: dict[str, dict[str, Any]] = {
+    "daqp": {"primal_tol": 1e-12},  # its default 1e-6 is absolute: a thousandth of a millimetre-sized step
     "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000},
     "proxqp": {"eps_abs": 1e-14, "eps_rel": 0.0, "rho": 1e-10},  # small proximal term: no bias
     "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
@@ -79,15 +91,19 @@ def solve_qp(
     initvals: np.ndarray | None = None,
     options: dict[str, Any] | None = None,
     scale: float = 1.0,
+    active: dict[int, bool] | None = None,
 ) -> np.ndarray:
     """Minimise ``½ xᵀHx + gᵀx`` subject to ``lower ≤ x ≤ upper`` (and ``A x ≤ b``) with backend ``solver``.
 
-    ``scale`` is the expected magnitude of ``x``: iterative backends solve for ``y = x / scale``
-    (``½ yᵀHy + (g/scale)ᵀy``, ``A y ≤ b/scale``, same optimum), so that their absolute tolerances act as relative
-    ones on small steps. Returns the solution clipped into the box (solvers meet bounds only to their tolerance;
-    the bounds are hard). Raises :class:`SolverFailure` naming the solver and its status when no solution comes
-    back.
+    daqp is called directly (:func:`solve_daqp`, warm-started from ``active``: coordinate → at its upper bound);
+    every other backend through qpsolvers, the warm-starting ones from ``initvals``. ``scale`` is the expected
+    magnitude of ``x``: iterative backends solve for ``y = x / scale`` (``½ yᵀHy + (g/scale)ᵀy``,
+    ``A y ≤ b/scale``, same optimum), so that their absolute tolerances act as relative ones on small steps.
+    Returns the solution clipped into the box (solvers meet bounds only to their tolerance; the bounds are hard).
+    Raises :class:`SolverFailure` naming the solver and its status when no solution comes back.
     """
+    if solver == "daqp":
+        return solve_daqp(objective, box, rows, active, options)
     H, g = objective
     lower, upper = box
     if solver in _UNSCALED or not (np.isfinite(scale) and scale > 0.0):
@@ -121,6 +137,57 @@ def solve_qp(
     x = scale * solution.x  # a new array: some backends return read-only ones
     # solvers meet bounds to their tolerance only; the bounds are hard
     return np.minimum(np.maximum(x, lower, out=x), upper, out=x)
+
+
+#: DAQP's exit flags (https://darnstrom.github.io/daqp/parameters): > 0 is a solution.
+DAQP_EXIT_FLAGS = {
+    -1: "infeasible",
+    -2: "cycling detected",
+    -3: "unbounded",
+    -4: "iteration limit reached",
+    -5: "nonconvex problem",
+    -6: "initial working set overdetermined",
+}
+#: DAQP's constraint sense bits: a working-set constraint (warm start), at its lower bound
+_ACTIVE, _LOWER = 1, 2
+
+
+def solve_daqp(
+    objective: Objective,
+    box: Box,
+    rows: Inequalities | None = None,
+    active: dict[int, bool] | None = None,
+    options: dict[str, Any] | None = None,
+) -> np.ndarray:
+    """:func:`solve_qp` through ``daqp.solve`` on the dense arrays (the box as DAQP's simple bounds), without
+    qpsolvers' problem building; ``active`` (coordinate → at its upper bound) seeds DAQP's working set."""
+    H, g = objective
+    lower, upper = box
+    n = g.size
+    if rows is None:
+        A, bupper, blower = _NO_ROWS.get(n), upper, lower
+        if A is None:
+            A = _NO_ROWS[n] = np.zeros((0, n))
+        sense = np.zeros(n, dtype=np.intc)
+    else:
+        r = rows.b.size
+        A = rows.A
+        bupper = np.concatenate([upper, rows.b])
+        blower = np.concatenate([lower, np.full(r, -1e30)])  # DAQP's "no bound"
+        sense = np.zeros(n + r, dtype=np.intc)
+    for a, up in (active or {}).items():
+        sense[a] = _ACTIVE if up else _ACTIVE | _LOWER
+    try:
+        x, _, flag, _ = daqp.solve(H, g, A, bupper, blower, sense, **{**OPTIONS["daqp"], **(options or {})})
+    except Exception as exc:  # report the backend's own error types uniformly
+        raise SolverFailure("daqp", f"{type(exc).__name__}: {exc}") from exc
+    if flag <= 0 or not np.isfinite(x.sum()):
+        raise SolverFailure("daqp", f"exit flag {flag} ({DAQP_EXIT_FLAGS.get(flag, 'no solution')})")
+    # bounds are met to DAQP's tolerance only; they are hard
+    return np.minimum(np.maximum(x, lower, out=x), upper, out=x)
+
+
+_NO_ROWS: dict[int, np.ndarray] = {}
 
 
 def _status(solution: qpsolvers.Solution) -> str:
