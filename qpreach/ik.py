@@ -21,29 +21,26 @@ Everything is computed from the small m×m matrix ``G = J W⁻¹ Jᵀ = U Σ² U
 using ``L Ṽ_m A² Ṽ_mᵀ Lᵀ = JᵀU diag(α²/σ²) UᵀJ`` and ``N = W − Jᵀ G⁻¹ J``. If the closed-form step already satisfies
 every bound it is the QP's optimum and the solver is skipped.
 
-When it leaves the box, the QP is the H-norm projection of the closed form ``x₀`` on the box (``g = −H x₀``):
-:func:`qpreach.active_set.settle` guesses the active set (the last step's, and the bounds ``x₀`` crosses), solves
-for it through columns of ``H⁻¹ = W⁻¹/c_p + P diag((1/(σ² + α²) − 1/c_p)/σ²) Pᵀ``, ``P = W⁻¹JᵀU`` (no n×n
-matrix is formed) and accepts the answer on the KKT conditions; only when that fails is H formed and the backend
-called (daqp directly, warm-started from the guess).
+When it leaves the box, the QP is the H-norm projection of the closed form ``x₀`` on the box (``g = −H x₀``, as
+``x₀`` is the unconstrained optimum), and ``H = c_p W + JᵀU diag(1 + (α² − c_p)/σ²) UᵀJ`` is formed from the
+stages' results; the backend solves it (daqp directly, its working set warm-started from the last step's active
+set: DESIGN.md, "The QP path").
 
 :meth:`IK.step` runs named stages, each a method: the task rows (kinematics and errors), the posture term, the
 metric, the spectrum (eigen-decomposition and filter, :mod:`qpreach.spectrum`), the closed form, the bounds
 (:class:`~qpreach.qp.Box` and optional :class:`~qpreach.qp.Inequalities`), then, only when the closed form leaves
-them, the structure (``H⁻¹`` columns and products) and the active-set fast path, and only when that does not
-settle it, the objective (:class:`~qpreach.qp.Objective`) and the solve.
+them, the objective (:class:`~qpreach.qp.Objective`) and the solve.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
-from .active_set import MAX_ITERATIONS, settle
 from .exceptions import InvalidParameterError, UnknownNameError
 from .filter import NO_FILTER, SigmaFilter
 from .limits import JointLimits
@@ -60,6 +57,10 @@ METRICS = ("inertia", "identity")
 #: Null-space regulariser ``c_p`` used when no posture task is given (``z = 0``: minimum W-norm steps).
 DEFAULT_NULLSPACE_COST = 1e-2
 
+#: Fill of Pinocchio's sparse Cholesky factor of M (share of the dense triangle) from which the metric stage uses a
+#: dense LAPACK solve instead (``qpreach bench`` measures both; DESIGN.md, "Computing it fast").
+DENSE_FILL = 0.6
+
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.Convention.WORLD
 
@@ -75,8 +76,7 @@ class Step(NamedTuple):
         alpha: filter damping α_i of each singular value, shape ``(m,)``.
         active: which joints sit on a bound at the solution, shape ``(nv,)`` bool.
         outside: which joints started outside their position range (the step moves them back), ``(nv,)``.
-        solver: ``"closed_form"`` when no bound was active; ``"active_set"`` when the QP's optimum came from its
-            structure (:mod:`qpreach.active_set`); else the backend that solved the QP.
+        solver: the qpsolvers backend that solved the QP, or ``"closed_form"`` when no bound was active.
         status: ``"closed_form"``, ``"optimal"``, or ``"recovering"`` when a joint started outside its range.
         weighted_error: the right-hand side ``e`` of the task rows before the step, shape ``(m,)`` (rows in
             stacking order, in m: costs applied and scaled by each task's fraction ``1 − exp(−k dt)``).
@@ -109,6 +109,16 @@ class _BoundTask(NamedTuple):
     row_weight: np.ndarray  # (dim,) the same, flat
 
 
+def _factor_fill(model: pin.Model) -> float:
+    """Non-zeros of the Cholesky factor of M(q) over those of a dense triangle: the factor's row of a velocity
+    coordinate spans the coordinates of its joint's supporting chain (Featherstone's branch-induced sparsity)."""
+    nnz = sum(
+        model.nvs[j] * sum(model.nvs[s] for s in model.supports[j] if s > 0) for j in range(1, model.njoints)
+    )
+    n = model.nv
+    return nnz / (n * (n + 1) / 2)
+
+
 def _selector(index: np.ndarray) -> slice | np.ndarray:
     if np.array_equal(index, np.arange(index[0], index[-1] + 1)):
         return slice(int(index[0]), int(index[-1]) + 1)
@@ -127,13 +137,9 @@ class IK:
         filter: the α(σ) filter; ``None`` disables filtering (weighted pseudo-inverse).
         metric: ``"inertia"`` for ``W = M(q)·n/tr M(q)``, ``"identity"`` for ``W = I``.
         solver: qpsolvers backend name (see :func:`qpreach.solvers.installed`); ``None`` picks the default.
-        shortcut: skip the backend when the closed-form step satisfies every bound, or when the active-set fast path
-            settles the box QP (both give the QP's optimum); ``False`` sends every step to the backend.
+        shortcut: skip the solver when the closed-form step satisfies every bound (same optimum).
         solver_options: extra keyword arguments for the backend.
     """
-
-    #: Rounds of active-set correction the fast path may take before the backend solves the QP (0: never).
-    active_set_iterations: int = MAX_ITERATIONS
 
     def __init__(
         self,
@@ -194,6 +200,10 @@ class IK:
         self._zeros_n = np.zeros(robot.nv)
         self._false_nv = np.zeros(robot.nv, dtype=bool)
         self._JWi = np.zeros((self.dim, robot.nv))
+        # W⁻¹Jᵀ by a dense LAPACK Cholesky solve (one call) when Pinocchio's sparse factor of M would be nearly
+        # dense anyway (its m + 1 calls then cost more: chains, arms, the 23-DOF human), or cannot be used
+        # (mimic joints); the sparse factor for branched trees (the 36-DOF human: 35 % of the dense fill)
+        self._dense_metric = bool(robot.mimic) or _factor_fill(robot.model) >= DENSE_FILL
         self._strict_lower = np.tril(np.ones((robot.nv, robot.nv), dtype=bool), -1)
         self._last_dq: np.ndarray | None = None
         self._checked_q_ref: np.ndarray | None = None
@@ -240,17 +250,6 @@ class IK:
             return self._result(q, dq, dt, spec, None, None, "closed_form", "closed_form")
         outside = self.limits.clip_outside(lower, upper, dt)  # in place
         status = "recovering" if outside.any() else "optimal"
-        if self.shortcut and rows is None:
-            columns, product, inverse = self._structure(M, scale, J, WiJt, spec, c_p)
-            settled = settle(
-                dq, lower, upper, columns, self._guess, self.active_set_iterations, refine=(product, inverse)
-            )
-            if settled is not None:
-                self._guess = dict.fromkeys(settled.lower, False) | dict.fromkeys(settled.upper, True)
-                self._last_dq = settled.x
-                active = self._false_nv.copy()
-                active[list(self._guess)] = True
-                return self._result(q, settled.x, dt, spec, active, outside, "active_set", status)
         box = Box(lower, upper)
         objective = self._objective(dq, c_p, M, scale, J, spec)
         # the solution is at most the unconstrained step and at most the widest bound
@@ -280,11 +279,14 @@ class IK:
             else:
                 J6 = pin.getFrameJacobian(model, data, frame_id, _LWA)
             task.error(pin.updateFramePlacement(model, data, frame_id), out=error)
-            J6 = J6.reshape(6, -1)  # (6,) when nv = 1: reshape keeps it 6×nv
+            if J6.ndim == 1:  # (6,) when nv = 1: keep it 6×nv
+                J6 = J6.reshape(6, 1)
             np.multiply(weight, J6[select], out=J_rows)
             rate = task.gain
-            fraction = 1.0 if dt is None or rate == math.inf else fraction_per_step(rate, dt)
-            np.multiply(fraction * row_weight, error[select], out=e_rows)
+            if dt is None or rate == math.inf:  # the whole error
+                np.multiply(row_weight, error[select], out=e_rows)
+            else:
+                np.multiply(fraction_per_step(rate, dt) * row_weight, error[select], out=e_rows)
         return self._J, self._e
 
     def _posture_term(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
@@ -309,13 +311,14 @@ class IK:
         model, data = self.robot.model, self.robot.data
         M = pin.crba(model, data, q, _WORLD)  # the WORLD convention is the faster of the two
         scale = model.nv / M.diagonal().sum()  # W = scale·M, tr W = n
+        if self._dense_metric:  # one LAPACK Cholesky solve for the m rows (it raises on a singular M)
+            WiJt = self.robot.solve_mass(M, J.T)
+            WiJt *= 1.0 / scale
+            return M, scale, WiJt
         JWi = self._JWi  # (W⁻¹Jᵀ)ᵀ, row by row: each solve writes contiguous memory
-        if self.robot.mimic:  # Pinocchio's sparse Cholesky does not take mimic joints
-            JWi[:] = self.robot.solve_mass(M, J.T).T
-        else:
-            pin.cholesky.decompose(model, data)
-            for i in range(self.dim):  # m task rows, not joints
-                JWi[i] = pin.cholesky.solve(model, data, J[i])
+        pin.cholesky.decompose(model, data)
+        for i in range(self.dim):  # m task rows, not joints
+            JWi[i] = pin.cholesky.solve(model, data, J[i])
         JWi *= 1.0 / scale
         if not math.isfinite(JWi.sum()):  # a singular M (massless bodies): say so, not "solver failed"
             raise self.robot.singular_metric_error(M)
@@ -334,63 +337,6 @@ class IK:
         """General inequality rows ``A dq ≤ b`` beside the box (none yet: the hook for distance constraints)."""
         return None
 
-    def _structure(
-        self, M: np.ndarray | None, scale: float, J: np.ndarray, WiJt: np.ndarray, spec: Spectrum, c_p: float
-    ) -> tuple[
-        Callable[[list[int]], np.ndarray],
-        Callable[[np.ndarray], np.ndarray],
-        Callable[[np.ndarray], np.ndarray],
-    ]:
-        """``columns(index) = H⁻¹[:, index]``, ``v ↦ H v`` and ``v ↦ H⁻¹ v`` from the step's factorisation, without
-        forming H (DESIGN.md, "The QP path").
-
-        ``H = L Ṽ diag(σ² + α², c_p, …, c_p) Ṽᵀ Lᵀ = c_p W + Jᵀ U diag(1 + (α² − c_p)/σ²) Uᵀ J``, so
-        ``H⁻¹ = W⁻¹/c_p + P diag((1/(σ² + α²) − 1/c_p)/σ²) Pᵀ`` with ``P = W⁻¹JᵀU`` (``L⁻ᵀṼ_m = P Σ⁻¹``); kernel
-        directions (``1/σ² = 0``) add nothing, as in H.
-        """
-        U = spec.U
-        P = WiJt @ U
-        coef = (spec.f_inv - 1.0 / c_p) * spec.g_inv
-        K = (U * (1.0 + (spec.alpha2 - c_p) * spec.g_inv)) @ U.T
-        n, model, data, mimic = self.robot.nv, self.robot.model, self.robot.data, self.robot.mimic
-        W = None if M is None else np.where(self._strict_lower, M.T, M)  # crba fills the upper triangle
-        inverse_scale = 1.0 / (c_p * scale)
-        cache: dict[int, np.ndarray] = {}  # the rounds of one step ask again for the columns they had
-
-        def solve_metric(rhs: np.ndarray) -> np.ndarray:  # W⁻¹ rhs · scale (one vector, or columns)
-            if M is None:
-                return rhs
-            if mimic:  # dense M: one solve for every column
-                return self.robot.solve_mass(M, rhs)
-            if rhs.ndim == 1:  # Pinocchio's sparse factor of M, computed by the metric stage
-                return pin.cholesky.solve(model, data, rhs)
-            return np.stack([pin.cholesky.solve(model, data, column) for column in rhs.T], axis=1)
-
-        def columns(index: list[int]) -> np.ndarray:
-            new = [a for a in index if a not in cache]
-            if new:
-                unit = np.zeros((n, len(new)))
-                unit[new, range(len(new))] = 1.0
-                C = P @ (coef[:, None] * P[new].T)
-                C += (inverse_scale if M is not None else 1.0 / c_p) * solve_metric(unit)
-                if new == index:
-                    cache.update(zip(new, C.T, strict=True))
-                    return C
-                cache.update(zip(new, C.T, strict=True))
-            return np.stack([cache[a] for a in index], axis=1)
-
-        def product(v: np.ndarray) -> np.ndarray:  # H v = c_p W v + Jᵀ K J v
-            Hv = J.T @ (K @ (J @ v))
-            Hv += (c_p * v) if W is None else (c_p * scale) * (W @ v)
-            return Hv
-
-        def inverse(v: np.ndarray) -> np.ndarray:  # H⁻¹ v
-            Hiv = P @ (coef * (P.T @ v))
-            Hiv += (v / c_p) if M is None else inverse_scale * solve_metric(v)
-            return Hiv
-
-        return columns, product, inverse
-
     def _objective(
         self,
         x0: np.ndarray,
@@ -404,13 +350,16 @@ class IK:
         optimum: DESIGN.md's ``g = −Jᵀe − c_p N z`` to rounding)."""
         U = spec.U
         K = (U * (1.0 + (spec.alpha2 - c_p) * spec.g_inv)) @ U.T  # m×m
-        H = (J.T @ K) @ J
         if M is None:
+            H = (J.T @ K) @ J
             H[np.diag_indices_from(H)] += c_p
         else:
-            H += (c_p * scale) * np.where(self._strict_lower, M.T, M)
-        H += H.T  # symmetric to the last bit, as some backends assume
-        H *= 0.5
+            H = np.where(self._strict_lower, M.T, M)  # crba fills the upper triangle
+            H *= c_p * scale
+            H += (J.T @ K) @ J
+        if self.solver != "daqp":  # symmetric to the last bit, as some backends assume
+            H += H.T
+            H *= 0.5
         return Objective(H, -(H @ x0))
 
     def _solve(

@@ -46,12 +46,16 @@ def spectrum(G: np.ndarray, flt: SigmaFilter, threshold: float, zeros: np.ndarra
     """
     # dsyev reads the upper triangle only: G need not be symmetrised (and is faster than dsyevd at m ≤ 18)
     lam, U, _ = lapack.dsyev(G)
-    lam, U = np.maximum(lam[::-1], 0.0), U[:, ::-1]
+    smallest, largest = float(lam[0]), float(lam[-1])  # ascending
+    if smallest < 0.0:  # rounding below a zero eigenvalue
+        np.maximum(lam, 0.0, out=lam)
+        smallest = 0.0
+    lam, U = lam[::-1], U[:, ::-1]
     sigma = np.sqrt(lam)
     # σ are sorted: with the smallest above the threshold nothing is damped
-    filtered = bool(sigma[-1] < threshold)
+    filtered = smallest < threshold * threshold if threshold > 0.0 else False
     alpha2 = flt.alpha_squared(sigma) if filtered else zeros
-    if sigma[-1] > KERNEL_RTOL * sigma[0]:
+    if smallest > KERNEL_RTOL * KERNEL_RTOL * largest:
         g_inv = 1.0 / lam
         f_inv = 1.0 / (lam + alpha2) if filtered else g_inv
     else:

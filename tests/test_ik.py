@@ -245,9 +245,7 @@ def test_random_steps_respect_position_and_velocity_limits(robots, name):
         assert np.all(np.abs(step.dq) <= vmax * dt * (1 + 1e-12))
         assert np.all(step.q >= lo - 1e-9) and np.all(step.q <= hi + 1e-9)
         q = step.q
-    assert solvers_seen == {"closed_form", "active_set", ik.solver}, (
-        "the closed form, the fast path and the QP"
-    )
+    assert solvers_seen == {"closed_form", ik.solver}, "both the shortcut and the QP must have been exercised"
 
 
 def test_start_outside_limits_moves_back_at_velocity_limit(robots):
