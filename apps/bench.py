@@ -10,14 +10,20 @@ qpsolvers backend, with the backend options qpreach uses (:data:`qpreach.solvers
 to the same precision. What each does per step is in :mod:`qpreach.peers`; in short, qpreach also
 computes the mass matrix, its Cholesky factor, an eigen-decomposition and the filter, which pink and mink do not.
 
+The scenes (:data:`qpreach.apps.bench_scenes.SCENES`) are the shuttle on each robot, some with bounds active the
+whole time: a joint held on its limit, velocity saturation, the panda's fingers. Each is timed with the main
+backend (daqp); with several ``--solvers``, every backend is also timed on :data:`BACKENDS_SCENE`.
+
 Steps are timed round-robin by blocks: every library takes the same 50 steps of the target sequence in turn,
 in an order that rotates from block to block, so that the noise of a shared machine falls on all of them alike
 while each runs as it would alone (its caches warm, as in a control loop); the timed steps are shared by
 ``--repeats`` passes, each restarting the motion, in alternating order. ``qpreach`` is the default step (closed
 form when no bound is active, the QP otherwise); ``qpreach-qp`` forces every step through the backend.
 Reported: median and 95th percentile (µs) after a warm-up, the fraction of qpreach steps that took the closed
-form, and the ratios of the medians. Also written to ``--out``: ``trajectory.png`` (the time of every step of
-experiment 3 on human23) and ``dof_scaling.png`` (the cost of a step from 9 to 60 DOF).
+form, the median of the steps that took the QP path (and the peers' median over those same steps), and the ratios
+of the medians: all steps, and the QP path alone, so that no ratio sets qpreach's closed form against the peers'
+QP. Also written to ``--out``: ``trajectory.png`` (the time of every step of experiment 3 on human23) and
+``dof_scaling.png`` (both paths of a step from 9 to 60 DOF).
 """
 
 from __future__ import annotations
@@ -47,10 +53,10 @@ if TYPE_CHECKING:  # imported for real inside run(), so that `qpreach --help` st
 
 #: the libraries timed, in table order
 LIBRARIES = ("qpreach", "qpreach-qp", "mink", "pink")
-DEFAULT_ROBOTS = ("human23", "panda", "gepetto_human")
-#: robots of the DOF-scaling figure (the synthetic chain is generated)
-SCALING_ROBOTS = ("panda", "human23", "gepetto_human", "chain60")
-CHAIN_DOF = 60
+#: the scene on which every backend is timed (its QP path runs at every step)
+BACKENDS_SCENE = "human23-limit"
+#: scenes of the DOF-scaling figure
+SCALING_SCENES = ("panda", "human23", "gepetto_human", "chain60")
 RATE = 100.0
 #: steps a library takes in a row before the next one takes the same steps (the order rotates every block)
 BLOCK = 50
@@ -77,6 +83,8 @@ PER_STEP = {
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from .bench_scenes import SCENES
+
     parser.add_argument("--json", metavar="FILE", help="write every timing and the machine as JSON")
     parser.add_argument(
         "--out", metavar="DIR", default="bench", help="folder of the figures (default: bench)"
@@ -96,14 +104,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="untimed steps at the start of every pass (default 20)",
     )
     parser.add_argument(
-        "--robots",
+        "--scenes",
         nargs="+",
-        default=list(DEFAULT_ROBOTS),
-        metavar="ROBOT",
-        help=f"robots (names or URDF paths; default: {' '.join(DEFAULT_ROBOTS)})",
+        default=None,
+        metavar="SCENE",
+        help="scenes of the main table (default: every one of " + ", ".join(SCENES) + ")",
     )
     parser.add_argument(
-        "--solvers", nargs="+", metavar="SOLVER", help="qpsolvers backends (default: every installed one)"
+        "--solvers",
+        nargs="+",
+        metavar="SOLVER",
+        help="qpsolvers backends (default: every installed one); the first one times the scenes, and with more than "
+        f"one every backend is timed on {BACKENDS_SCENE}",
     )
     parser.add_argument(
         "--repeats",
@@ -113,7 +125,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="passes over every robot and backend that share the timed steps (default 2: the load of a "
         "shared machine varies; every pass restarts the motion)",
     )
-    parser.add_argument("--no-figures", action="store_true", help="skip the trajectory and DOF-scaling runs")
+    parser.add_argument("--no-figures", action="store_true", help="skip the trajectory run and the figures")
     parser.add_argument("--readme", metavar="FILE", help="rewrite the Performance section of this README")
 
 
@@ -139,21 +151,24 @@ def run(args: argparse.Namespace) -> int:
             f"and {args.warmup}"
         )
     solvers = [check_solver(name) for name in (args.solvers or installed())]
-    # mink (MuJoCo) and pink move mimic joints independently: give qpreach the same joints
-    robots = [qr.load_robot(name, mimic=False) for name in args.robots]
+    main_solver = solvers[0] if args.solvers else default_solver()
+    scene_names = args.scenes or list(scenes.SCENES)
+    for name in scene_names:
+        if name not in scenes.SCENES:
+            raise qr.UnknownNameError("scene", name, scenes.SCENES)
     out = _output_folder(args.out) if not args.no_figures else None
     tuning = load_tuning()
     dt = 1.0 / RATE
     machine = scenes.machine()
     print(_machine_line(machine))
 
-    def spec_of(robot: qr.Robot, q0: np.ndarray, frame: str) -> peers.StepSpec:
+    def spec_of(q_ref: np.ndarray, frame: str) -> peers.StepSpec:
         return peers.StepSpec(
             frame=frame,
             position_cost=1.0,
             orientation_cost=tuning.length_scale,
             gain=math.inf,  # the whole error every step (pink's and mink's gain 1)
-            q_ref=q0,
+            q_ref=q_ref,
             # the tuning's posture gain (1/s), one for all joints: its faster wrist and forearm pulls are left out
             # (pink's and mink's posture gain is one scalar, and a gain does not change a step's cost)
             posture_gain=tuning.posture_gain,
@@ -163,20 +178,14 @@ def run(args: argparse.Namespace) -> int:
             metric=tuning.metric,
         )
 
-    main_solver = solvers[0] if args.solvers else default_solver()
     n = args.warmup + -(-args.steps // args.repeats)  # steps of one pass
-    exp3 = chain = None
-    if out is not None:
-        exp3 = scenes.exp3_targets()
+    exp3 = scenes.exp3_targets() if out is not None else None
     with tempfile.TemporaryDirectory(prefix="qpreach-bench-") as chain_dir:
-        # cells: (what, robot, start, solver); the table's, then the DOF-scaling figure's
-        cells = [("steps", r, r.q_rest.copy(), s) for r in robots for s in solvers]
-        if out is not None:
-            chain = qr.load_robot(scenes.serial_chain_urdf(CHAIN_DOF, chain_dir))
-            for name in SCALING_ROBOTS:
-                robot = chain if name.startswith("chain") else qr.load_robot(name, mimic=False)
-                q0 = scenes.chain_posture(robot) if robot is chain else robot.q_rest.copy()
-                cells.append(("scaling", robot, q0, main_solver))
+        built = {name: scenes.build_scene(name, chain_dir) for name in {*scene_names, BACKENDS_SCENE}}
+        # cells: (table, scene, solver): every scene with the main solver, then every backend on one scene
+        cells = [("scenes", built[name], main_solver) for name in scene_names]
+        if len(solvers) > 1:
+            cells += [("backends", built[BACKENDS_SCENE], solver) for solver in solvers]
         total = args.repeats * len(cells) * n + (len(exp3.timeline.targets) if exp3 is not None else 0)
         runs: list[list[dict[str, Any]]] = [[] for _ in cells]
         trajectory = None
@@ -184,36 +193,41 @@ def run(args: argparse.Namespace) -> int:
             for repeat in range(args.repeats):
                 # every other pass goes the other way, so that no cell always runs first or last
                 for i in range(len(cells))[:: 1 if repeat % 2 == 0 else -1]:
-                    _, robot, q0, solver = cells[i]
-                    bar.set_description(f"{robot.name} {solver} ({repeat + 1}/{args.repeats})")
-                    frame = robot.end_effector
-                    timeline = scenes.shuttle_targets(robot, q0, frame, n, dt)
+                    _, scene, solver = cells[i]
+                    bar.set_description(f"{scene.name} {solver} ({repeat + 1}/{args.repeats})")
+                    timeline = scenes.shuttle_targets(
+                        scene.robot, scene.q0, scene.frame, n, dt, scene.duration
+                    )
+                    spec = spec_of(scene.q_ref, scene.frame)
                     runs[i].append(
                         _time_libraries(
-                            robot,
-                            spec_of(robot, q0, frame),
-                            solver,
-                            q0,
-                            timeline.targets,
-                            dt,
-                            bar,
-                            args.warmup,
+                            scene.robot, spec, solver, scene.q0, timeline.targets, dt, bar, args.warmup
                         )
                     )
             if exp3 is not None:
                 bar.set_description(f"exp3 {main_solver}")
-                spec = spec_of(exp3.robot, exp3.q0, exp3.frame)
+                spec = spec_of(exp3.q0, exp3.frame)
                 targets = exp3.timeline.targets
                 trajectory = _time_libraries(
                     exp3.robot, spec, main_solver, exp3.q0, targets, 1.0 / exp3.rate, bar, 0, paths=exp3.frame
                 )
     summaries = [
-        {"robot": robot.name, "dof": robot.nv, "solver": solver, **_summarise(cell_runs, args.warmup)}
-        for (_, robot, _, solver), cell_runs in zip(cells, runs, strict=True)
+        {
+            "scene": scene.name,
+            "robot": scene.robot.name,
+            "dof": scene.robot.nv,
+            "solver": solver,
+            "note": scene.note,
+            **_summarise(cell_runs, args.warmup),
+        }
+        for (_, scene, solver), cell_runs in zip(cells, runs, strict=True)
     ]
-    rows = [row for (what, *_), row in zip(cells, summaries, strict=True) if what == "steps"]
-    scaling = [row for (what, *_), row in zip(cells, summaries, strict=True) if what == "scaling"]
-    print(_table(rows))
+    rows = [row for (table, *_), row in zip(cells, summaries, strict=True) if table == "scenes"]
+    backends = [row for (table, *_), row in zip(cells, summaries, strict=True) if table == "backends"]
+    print(_table(rows, "scene"))
+    if backends:
+        print(f"\nevery backend on {BACKENDS_SCENE}:")
+        print(_table(backends, "solver"))
     report: dict[str, Any] = {
         "machine": machine,
         "settings": {
@@ -228,9 +242,11 @@ def run(args: argparse.Namespace) -> int:
                 "turn_rad": scenes.SHUTTLE_TURN,
                 "duration_s": scenes.SHUTTLE_DURATION,
             },
+            "scenes": {name: note for name, (_, note) in scenes.SCENES.items()},
             "per_step": PER_STEP,
         },
         "steps": rows,
+        "backends": {"scene": BACKENDS_SCENE, "rows": backends},
     }
     if out is not None and trajectory is not None and exp3 is not None:
         figure = _plot_trajectory(out / "trajectory.png", trajectory, exp3, main_solver)
@@ -242,13 +258,12 @@ def run(args: argparse.Namespace) -> int:
             "figure": str(figure),
             **_summarise([trajectory], 0),
         }
-        what = f"exp3 ({exp3.robot.name}, whole sequence)"
-        print(_summary_line(what, report["trajectory"], main_solver))
-        figure = _plot_scaling(out / "dof_scaling.png", scaling, main_solver)
-        report["dof_scaling"] = {"figure": str(figure), "points": scaling}
-        for point in scaling:
-            print(_summary_line(f"{point['robot']} ({point['dof']} DOF)", point, main_solver))
-        print(f"figures: {out / 'trajectory.png'}, {out / 'dof_scaling.png'}")
+        print(_summary_line(f"exp3 ({exp3.robot.name}, whole sequence)", report["trajectory"], main_solver))
+        points = [row for row in rows if row["scene"] in SCALING_SCENES]
+        if len(points) >= 2:
+            figure = _plot_scaling(out / "dof_scaling.png", points, main_solver)
+            report["dof_scaling"] = {"figure": str(figure), "scenes": [p["scene"] for p in points]}
+        print(f"figures in {out}")
     if args.json:
         from qpreach.atomic import atomic_write_text
 
@@ -268,30 +283,36 @@ README_SECTION = "bench"
 
 
 def _markdown(report: dict[str, Any], relative_to: Path) -> str:
-    """The Performance section: the machine, the table of medians and ratios, the figures."""
+    """The Performance section: the machine, the scene table, the backend table, the figures."""
     m = report["machine"]
     v = m["versions"]
+    solver = report["steps"][0]["solver"] if report["steps"] else "–"
     lines = [
         f"Measured by `qpreach bench` on {m['cpu']} ({m['cores']} cores), Python {m['python']}, numpy "
-        f"{v['numpy']}, pinocchio {v['pin']}, qpsolvers {v['qpsolvers']}, mink {v['mink']}, pink {v['pin-pink']}, "
-        f"mujoco {v['mujoco']}: median (p95) µs per step over {report['settings']['steps']} timed steps, "
-        "the libraries interleaved in blocks so that machine noise hits all of them alike.",
+        f"{v['numpy']}, pinocchio {v['pin']}, qpsolvers {v['qpsolvers']}, daqp {v['daqp']}, mink {v['mink']}, "
+        f"pink {v['pin-pink']}, mujoco {v['mujoco']}: median µs per step over {report['settings']['steps']} timed "
+        "steps, the libraries interleaved in blocks so that machine noise hits all of them alike. *Closed form*: "
+        "the share of qpreach's steps that skip the QP; *QP path*: the median of the others, and the ratios "
+        "compare it with the peers' median over those same steps.",
         "",
-        "| robot (DOF) | solver | qpreach | qpreach, always QP | mink | pink | closed form | qpreach/mink | qpreach/pink |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"Scenes, {solver}:",
+        "",
+        "| scene (DOF) | closed form | qpreach | QP path | always QP | mink | pink | qpreach/mink | qpreach/pink | QP path/mink | QP path/pink |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for row in report["steps"]:
-        libs, r = row["libraries"], row["ratios"]
-        cells = [
-            f"{libs[n]['median_us']:.0f} ({libs[n]['p95_us']:.0f})" if "median_us" in libs[n] else "failed"
-            for n in LIBRARIES
+    lines += [_markdown_row(row, f"{row['scene']} ({row['dof']})") for row in report["steps"]]
+    notes = report["settings"]["scenes"]
+    lines += ["", "; ".join(f"`{row['scene']}`: {notes[row['scene']]}" for row in report["steps"]) + "."]
+    backends = report["backends"]["rows"]
+    if backends:
+        lines += [
+            "",
+            f"Every backend on `{report['backends']['scene']}` (the QP path at every step):",
+            "",
+            "| backend | closed form | qpreach | QP path | always QP | mink | pink | qpreach/mink | qpreach/pink | QP path/mink | QP path/pink |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
-        fraction = libs["qpreach"].get("closed_form_fraction")
-        ratios = [f"{r[k]:.2f}" if r[k] is not None else "–" for k in ("qpreach/mink", "qpreach/pink")]
-        share = "–" if fraction is None else f"{100 * fraction:.0f} %"
-        lines.append(
-            f"| {row['robot']} ({row['dof']}) | {row['solver']} | {' | '.join(cells)} | {share} | {' | '.join(ratios)} |"
-        )
+        lines += [_markdown_row(row, row["solver"]) for row in backends]
     for key in ("trajectory", "dof_scaling"):
         if key in report:
             figure = Path(report[key]["figure"])
@@ -301,6 +322,25 @@ def _markdown(report: dict[str, Any], relative_to: Path) -> str:
                 pass
             lines += ["", f"![{key}]({figure})"]
     return "\n".join(lines) + "\n"
+
+
+def _markdown_row(row: dict[str, Any], label: str) -> str:
+    libs, r = row["libraries"], row["ratios"]
+
+    def cell(value: float | None, digits: int = 0) -> str:
+        return "–" if value is None else f"{value:.{digits}f}"
+
+    fraction = libs["qpreach"].get("closed_form_fraction")
+    cells = [
+        "–" if fraction is None else f"{100 * fraction:.0f} %",
+        cell(libs["qpreach"].get("median_us")) if "median_us" in libs["qpreach"] else "failed",
+        cell(libs["qpreach"].get("qp_steps_median_us")),
+        cell(libs["qpreach-qp"].get("median_us")) if "median_us" in libs["qpreach-qp"] else "failed",
+        cell(libs["mink"].get("median_us")) if "median_us" in libs["mink"] else "failed",
+        cell(libs["pink"].get("median_us")) if "median_us" in libs["pink"] else "failed",
+        *(cell(r[k], 2) for k in ("qpreach/mink", "qpreach/pink", "qp-path/mink", "qp-path/pink")),
+    ]
+    return f"| {label} | " + " | ".join(cells) + " |"
 
 
 def _time_libraries(
@@ -382,9 +422,15 @@ def _time_libraries(
 
 
 def _summarise(runs: list[dict[str, Any]], warmup: int) -> dict[str, Any]:
-    """Statistics of the steps after ``warmup``, pooled over ``runs`` (repeats of the same cell)."""
+    """Statistics of the steps after ``warmup``, pooled over ``runs`` (repeats of the same cell).
+
+    Per library: median, p95, mean and max of every step; for qpreach the share of closed-form steps and the
+    medians of its closed-form and QP-path steps; for every library the median over the steps on which qpreach
+    took the QP path (``qp_steps_median_us``: the same steps for all).
+    """
     import numpy as np
 
+    qp_steps = ~np.concatenate([run["closed_form"]["qpreach"][warmup:] for run in runs])
     stats: dict[str, Any] = {}
     for name in LIBRARIES:
         samples = [run["times"][name][warmup:] for run in runs]
@@ -403,9 +449,12 @@ def _summarise(runs: list[dict[str, Any]], warmup: int) -> dict[str, Any]:
                     float(np.median(x[np.isfinite(x)])) if np.isfinite(x).any() else None for x in samples
                 ],
             )
-            if name in runs[0]["closed_form"]:
-                closed = np.concatenate([run["closed_form"][name][warmup:] for run in runs])
-                entry["closed_form_fraction"] = float(closed[done].mean())
+            on_qp = done & qp_steps
+            entry["qp_steps_median_us"] = float(np.median(pooled[on_qp])) if on_qp.any() else None
+            if name == "qpreach":
+                closed = done & ~qp_steps
+                entry["closed_form_fraction"] = float(closed.sum() / done.sum())
+                entry["closed_form_median_us"] = float(np.median(pooled[closed])) if closed.any() else None
         stats[name] = entry
     return {"libraries": stats, "ratios": _ratios(stats)}
 
@@ -424,11 +473,20 @@ def _warm(
 
 
 def _ratios(stats: dict[str, dict[str, Any]]) -> dict[str, float | None]:
+    """qpreach over each peer: all steps (``qpreach/mink``), every step through the backend (``qpreach-qp/mink``),
+    and qpreach's QP-path steps over the peers on those same steps (``qp-path/mink``)."""
+
+    def ratio(a: float | None, b: float | None) -> float | None:
+        return None if a is None or b is None else a / b
+
     out: dict[str, float | None] = {}
-    for ours in ("qpreach", "qpreach-qp"):
-        for peer in ("mink", "pink"):
-            a, b = stats[ours].get("median_us"), stats[peer].get("median_us")
-            out[f"{ours}/{peer}"] = None if a is None or b is None else a / b
+    for peer in ("mink", "pink"):
+        theirs = stats[peer]
+        out[f"qpreach/{peer}"] = ratio(stats["qpreach"].get("median_us"), theirs.get("median_us"))
+        out[f"qpreach-qp/{peer}"] = ratio(stats["qpreach-qp"].get("median_us"), theirs.get("median_us"))
+        out[f"qp-path/{peer}"] = ratio(
+            stats["qpreach"].get("qp_steps_median_us"), theirs.get("qp_steps_median_us")
+        )
     return out
 
 
@@ -436,37 +494,31 @@ def _fmt(value: float | None, width: int = 7, digits: int = 1) -> str:
     return f"{'—':>{width}}" if value is None else f"{value:{width}.{digits}f}"
 
 
-def _table(rows: list[dict[str, Any]]) -> str:
+RATIO_COLUMNS = (("qpreach/mink", 10), ("qpreach/pink", 10), ("qp-path/mink", 9), ("qp-path/pink", 9))
+
+
+def _table(rows: list[dict[str, Any]], label: str) -> str:
+    """The printed table: one row per scene (or backend), medians in µs and the ratios."""
     head = (
-        f"{'robot':14s}{'dof':>4s} {'solver':9s}"
-        + "".join(f"{name + ' med/p95 µs':>19s}" for name in LIBRARIES)
-        + f"{'closed':>8s}{'qpreach/':>10s}{'qpreach/':>10s}{'QP/':>7s}{'QP/':>7s}"
+        f"{label:15s}{'dof':>4s} {'closed':>7s}"
+        + f"{'qpreach':>9s}{'QP path':>9s}{'always QP':>11s}{'mink':>9s}{'pink':>9s}"
+        + f"{'all/mink':>10s}{'all/pink':>10s}{'QP/mink':>9s}{'QP/pink':>9s}"
     )
-    sub = (
-        f"{'':27s}"
-        + " " * 19 * len(LIBRARIES)
-        + f"{'form':>8s}{'mink':>10s}{'pink':>10s}{'mink':>7s}{'pink':>7s}"
-    )
-    lines = [head, sub]
+    lines = [head]
     for row in rows:
-        cells = []
-        for name in LIBRARIES:
-            entry = row["libraries"][name]
-            if "median_us" not in entry:
-                cells.append(f"{'failed':>19s}")
-            else:
-                cells.append(f"{_fmt(entry['median_us'], 9)}/{_fmt(entry['p95_us'], 8)} ")
-        fraction = row["libraries"]["qpreach"].get("closed_form_fraction")
-        r = row["ratios"]
+        libs, r = row["libraries"], row["ratios"]
+        fraction = libs["qpreach"].get("closed_form_fraction")
         lines.append(
-            f"{row['robot']:14s}{row['dof']:4d} {row['solver']:9s}"
-            + "".join(cells)
-            + f"{_fmt(None if fraction is None else 100 * fraction, 7, 0)}%"
-            + f"{_fmt(r['qpreach/mink'], 10, 2)}{_fmt(r['qpreach/pink'], 10, 2)}"
-            + f"{_fmt(r['qpreach-qp/mink'], 7, 2)}{_fmt(r['qpreach-qp/pink'], 7, 2)}"
+            f"{row[label]:15s}{row['dof']:4d} {_fmt(None if fraction is None else 100 * fraction, 6, 0)}%"
+            + _fmt(libs["qpreach"].get("median_us"), 9)
+            + _fmt(libs["qpreach"].get("qp_steps_median_us"), 9)
+            + _fmt(libs["qpreach-qp"].get("median_us"), 11)
+            + _fmt(libs["mink"].get("median_us"), 9)
+            + _fmt(libs["pink"].get("median_us"), 9)
+            + "".join(_fmt(r[k], w, 2) for k, w in RATIO_COLUMNS)
         )
     failures = [
-        f"  {row['robot']} {row['solver']} {name}: {entry['failed']}"
+        f"  {row[label]} {name}: {entry['failed']}"
         for row in rows
         for name, entry in row["libraries"].items()
         if entry.get("failed")
@@ -575,41 +627,42 @@ def _rolling_median(values: np.ndarray, width: int) -> np.ndarray:
 
 
 def _plot_scaling(path: Path, points: list[dict[str, Any]], solver: str) -> Path:
+    """Median cost of a step against the DOF: qpreach's closed-form and QP-path steps, every step through the
+    backend, and mink and pink over the steps on which qpreach took each path."""
     import numpy as np
 
     from qpreach import plots
 
     plt = _pyplot()
+    points = sorted(points, key=lambda p: p["dof"])
     fig, ax = plt.subplots(figsize=(7, 4.8))
     dof = np.array([p["dof"] for p in points])
-    for name in LIBRARIES:
-        med = np.array([p["libraries"][name].get("median_us", np.nan) for p in points])
-        p95 = np.array([p["libraries"][name].get("p95_us", np.nan) for p in points])
-        line = ax.plot(dof, med, "o-", label=f"{name} median")[0]
-        ax.plot(dof, p95, "--", color=line.get_color(), lw=0.8, alpha=0.7)
+
+    def series(name: str, key: str) -> np.ndarray:
+        return np.array([p["libraries"][name].get(key) or np.nan for p in points], dtype=float)
+
+    ax.plot(
+        dof, series("qpreach", "closed_form_median_us"), "o-", color="C0", label="qpreach, closed-form steps"
+    )
+    ax.plot(dof, series("qpreach", "qp_steps_median_us"), "s-", color="C1", label="qpreach, QP-path steps")
+    ax.plot(
+        dof, series("qpreach-qp", "median_us"), "^:", color="C1", lw=1, label="qpreach, every step through QP"
+    )
+    for name, color in (("mink", "C2"), ("pink", "C3")):
+        ax.plot(dof, series(name, "median_us"), "o--", color=color, label=f"{name} (every step)")
     for p in points:
         fraction = p["libraries"]["qpreach"].get("closed_form_fraction")
-        if fraction is not None:
-            ax.annotate(
-                f"closed form {fraction:.0%}",
-                (p["dof"], p["libraries"]["qpreach"]["median_us"]),
-                fontsize=7,
-                color="C0",
-                xytext=(4, -10),
-                textcoords="offset points",
-            )
         ax.annotate(
-            p["robot"],
+            f"{p['scene']}\nclosed form {fraction:.0%}" if fraction is not None else p["scene"],
             (p["dof"], 0),
             xycoords=("data", "axes fraction"),
             fontsize=7,
-            rotation=90,
             xytext=(2, 4),
             textcoords="offset points",
         )
     ax.set_xlabel("degrees of freedom")
-    ax.set_ylabel("time of one step (µs); dashed: 95th percentile")
-    ax.set_title(f"Cost of one IK step as the DOF grow ({solver})")
+    ax.set_ylabel("median time of one step (µs)")
+    ax.set_title(f"Cost of one IK step as the DOF grow ({solver}): both paths of qpreach")
     ax.set_ylim(bottom=0)
     ax.legend(fontsize=8)
     fig.tight_layout()

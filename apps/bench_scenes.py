@@ -7,6 +7,8 @@ therefore starts away from its target, as in use, and never at convergence.
 - :func:`shuttle_targets`: back-and-forth reaches between the hand's start pose and a goal offset by
   :data:`SHUTTLE_OFFSET` and turned by :data:`SHUTTLE_TURN` about the vertical, each in
   :data:`SHUTTLE_DURATION`, for as many steps as asked.
+- :data:`SCENES` / :func:`build_scene`: what the table times, the shuttle on a robot, some with bounds active the
+  whole time (a joint held on its limit by the posture pulling past it, velocity saturation, the panda).
 - :func:`exp3_targets`: the paper's experiment 3 sequence E ⇒ B ⇒ D ⇒ F ⇒ C ⇒ E ⇒ A ⇒ F from the task file
   ``tasks/exp3.toml`` (targets, durations) and the shipped tuning, through :func:`qpreach.experiment.build_reaches`.
 """
@@ -36,6 +38,12 @@ SHUTTLE_TURN = 0.4
 SHUTTLE_DURATION = 1.0
 #: hold (s) at each goal of the experiment-3 sequence before the next reach starts
 EXP3_HOLD = 0.3
+#: the joint a "-limit" scene holds on its upper limit (the free arm resting fully flexed while the right hand
+#: reaches), and how far past it the posture reference pulls it (rad)
+LIMIT_JOINT = "left_elbow_flexion"
+LIMIT_PULL = 0.3
+#: duration (s) of each reach of a "-fast" scene: the same shuttle, fast enough to saturate joint velocities
+FAST_DURATION = 0.1
 
 #: packages whose versions describe a run
 VERSIONS = (
@@ -71,18 +79,69 @@ def _sample(references: list[tuple[str, PoseReference, float]], dt: float) -> Ti
     return Timeline(targets, labels, starts)
 
 
-def shuttle_targets(robot: qr.Robot, q0: np.ndarray, frame: str, steps: int, dt: float) -> Timeline:
-    """``steps`` targets going back and forth between the pose of ``frame`` at ``q0`` and the shuttle goal."""
+def shuttle_targets(
+    robot: qr.Robot, q0: np.ndarray, frame: str, steps: int, dt: float, duration: float = SHUTTLE_DURATION
+) -> Timeline:
+    """``steps`` targets going back and forth between the pose of ``frame`` at ``q0`` and the shuttle goal, each
+    reach in ``duration`` s."""
     start = frame_pose(robot, q0, frame)
     goal = pin.SE3(pin.utils.rotate("z", SHUTTLE_TURN) @ start.rotation, start.translation + SHUTTLE_OFFSET)
-    per_reach = round(SHUTTLE_DURATION / dt)
+    per_reach = round(duration / dt)
     legs = [
-        ("out", PoseReference(start, goal, SHUTTLE_DURATION)),
-        ("back", PoseReference(goal, start, SHUTTLE_DURATION)),
+        ("out", PoseReference(start, goal, duration)),
+        ("back", PoseReference(goal, start, duration)),
     ]
     n_reaches = -(-steps // per_reach)
     timeline = _sample([(*legs[i % 2], 0.0) for i in range(n_reaches)], dt)
     return Timeline(timeline.targets[:steps], timeline.labels, timeline.starts)
+
+
+class Scene(NamedTuple):
+    """A benchmark scene: a robot, its start and posture reference, the task frame and the shuttle's duration."""
+
+    name: str
+    robot: qr.Robot
+    q0: np.ndarray
+    q_ref: np.ndarray  # posture reference (q0, or q0 with a joint pulled past its limit)
+    frame: str
+    duration: float  # s, each shuttle reach
+    note: str
+
+
+#: scene -> (robot, what it exercises); the robot's end effector is the task frame
+SCENES: dict[str, tuple[str, str]] = {
+    "human23": ("human23", "the hand shuttle, no bound active"),
+    "human23-limit": (
+        "human23",
+        f"the left elbow held on its flexion limit while the right hand reaches, the posture pulling it {LIMIT_PULL} rad past",
+    ),
+    "human23-fast": ("human23", f"the shuttle in {FAST_DURATION} s: joints saturate their velocity limits"),
+    "panda": ("panda", "the fingers on their limits, coupled to the hand by the inertia metric"),
+    "gepetto_human": ("gepetto_human", "the hand shuttle on the 36-DOF human"),
+    "chain60": ("chain60", "a 60-DOF serial chain (1.2 m, 3 rad/s): the n×n work"),
+}
+
+
+def build_scene(name: str, chain_folder: str | os.PathLike[str]) -> Scene:
+    """The scene ``name`` of :data:`SCENES` (the 60-DOF chain's URDF is written in ``chain_folder``)."""
+    if name not in SCENES:
+        raise qr.UnknownNameError("scene", name, SCENES)
+    robot_name, note = SCENES[name]
+    duration = FAST_DURATION if name.endswith("-fast") else SHUTTLE_DURATION
+    if robot_name == "chain60":
+        robot = qr.load_robot(serial_chain_urdf(60, chain_folder))
+        q0 = chain_posture(robot)
+    else:
+        # mink (MuJoCo) and pink move mimic joints independently: give qpreach the same joints
+        robot = qr.load_robot(robot_name, mimic=False)
+        q0 = robot.q_rest.copy()
+    q_ref = q0.copy()
+    if name.endswith("-limit"):
+        joint = robot.model.idx_qs[robot.model.getJointId(LIMIT_JOINT)]
+        q0[joint] = robot.model.upperPositionLimit[joint]
+        q_ref = q0.copy()
+        q_ref[joint] += LIMIT_PULL
+    return Scene(name, robot, q0, q_ref, robot.end_effector, duration, note)
 
 
 class Exp3(NamedTuple):

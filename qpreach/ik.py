@@ -46,11 +46,11 @@ from .filter import NO_FILTER, SigmaFilter
 from .limits import JointLimits
 from .qp import Box, Inequalities, Objective
 from .robot import Robot
-from .solvers import check_solver, solve_qp
+from .solvers import check_solver, solve_daqp, solve_qp
 from .spectrum import Spectrum, spectrum
 from .tasks import FrameTask, PostureTask, fraction_per_step
 
-__all__ = ["DEFAULT_NULLSPACE_COST", "IK", "METRICS", "Step"]
+__all__ = ["DEFAULT_NULLSPACE_COST", "DENSE_FILL", "IK", "METRICS", "Step", "StepQP"]
 
 METRICS = ("inertia", "identity")
 
@@ -61,6 +61,8 @@ DEFAULT_NULLSPACE_COST = 1e-2
 #: dense LAPACK solve instead (``qpreach bench`` measures both; DESIGN.md, "Computing it fast").
 DENSE_FILL = 0.6
 
+_NUMBER = (int, float, np.floating)
+_F64 = np.dtype(np.float64)
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.Convention.WORLD
 
@@ -96,6 +98,16 @@ class Step(NamedTuple):
     status: str
     weighted_error: np.ndarray
     task_error: np.ndarray
+
+
+class StepQP(NamedTuple):
+    """The QP of a step (:meth:`IK.qp`): ``minimise ½ dqᵀ H dq + gᵀ dq`` over the box and the rows, and ``x0``, the
+    closed form, its unconstrained optimum."""
+
+    objective: Objective
+    box: Box
+    rows: Inequalities | None
+    x0: np.ndarray
 
 
 class _BoundTask(NamedTuple):
@@ -199,6 +211,7 @@ class IK:
         self._zeros_m = np.zeros(self.dim)
         self._zeros_n = np.zeros(robot.nv)
         self._false_nv = np.zeros(robot.nv, dtype=bool)
+        self._q_shape = (robot.nq,)
         self._JWi = np.zeros((self.dim, robot.nv))
         # W⁻¹Jᵀ by a dense LAPACK Cholesky solve (one call) when Pinocchio's sparse factor of M would be nearly
         # dense anyway (its m + 1 calls then cost more: chains, arms, the 23-DOF human), or cannot be used
@@ -207,9 +220,9 @@ class IK:
         self._strict_lower = np.tril(np.ones((robot.nv, robot.nv), dtype=bool), -1)
         self._last_dq: np.ndarray | None = None
         self._checked_q_ref: np.ndarray | None = None
-        # the last step's active set, coordinate -> at its upper bound (warm start of the next QP), and solution;
-        # empty after a closed-form step
-        self._guess: dict[int, bool] = {}
+        # the last step's daqp multipliers (its working set, the warm start of the next QP; None after a
+        # closed-form step) and solution
+        self._lam: np.ndarray | None = None
 
     @property
     def filter(self) -> SigmaFilter:
@@ -227,8 +240,43 @@ class IK:
         """One control step of ``dt`` seconds from configuration ``q`` toward the tasks' targets."""
         # The hot path of every application: each numpy call costs ~0.3-1 µs here, so the stages avoid
         # temporaries and reductions they do not need (see ``qpreach bench``).
-        q = self.robot.check_configuration(q)
-        if not (isinstance(dt, int | float | np.floating) and math.isfinite(dt) and dt > 0.0):
+        q, J, c_p, M, scale, spec, dq, lower, upper, rows = self._stages(q, dt)
+        # every joint inside its range: the box then contains 0, lower <= 0 <= upper, and the closed form is the
+        # optimum when it meets every constraint
+        inside = lower.max() <= 0.0 and upper.min() >= 0.0
+        if (
+            self.shortcut
+            and inside
+            and np.minimum(dq - lower, upper - dq).min() >= 0.0
+            and (rows is None or rows.contains(dq))
+        ):
+            self._lam, self._last_dq = None, dq
+            return self._result(q, dq, dt, spec, None, None, "closed_form", "closed_form")
+        if inside:
+            outside, status = None, "optimal"
+        else:  # the joints outside their range move back, at most at their velocity limit
+            outside, status = self.limits.clip_outside(lower, upper, dt), "recovering"
+        objective = self._objective(dq, c_p, M, scale, J, spec)
+        dq, active = self._solve(objective, Box(lower, upper), rows, dq, dt)
+        return self._result(q, dq, dt, spec, active, outside, self.solver, status)
+
+    def qp(self, q: np.ndarray, dt: float) -> StepQP:
+        """The QP a step of ``dt`` from ``q`` would solve, without solving it (and without touching the warm
+        start): its objective, box (clipped for joints outside their range), inequality rows, and the closed form."""
+        q, J, c_p, M, scale, spec, x0, lower, upper, rows = self._stages(q, dt)
+        self.limits.clip_outside(lower, upper, dt)
+        return StepQP(self._objective(x0, c_p, M, scale, J, spec), Box(lower, upper), rows, x0)
+
+    # -- stages ---------------------------------------------------------------------------------------------
+
+    def _stages(self, q: np.ndarray, dt: float) -> tuple[Any, ...]:
+        """The stages up to the closed form and the bounds: ``(q, J, c_p, M, scale, spectrum, x₀, lower, upper,
+        rows)``, ``q`` checked."""
+        if not (
+            type(q) is np.ndarray and q.shape == self._q_shape and q.dtype == _F64 and math.isfinite(q @ q)
+        ):
+            q = self.robot.check_configuration(q)  # converts, or says what is wrong
+        if not (isinstance(dt, _NUMBER) and math.isfinite(dt) and dt > 0.0):
             raise InvalidParameterError(f"dt must be a finite number of seconds > 0, got {dt!r}")
         J, e = self._task_rows(q, dt)
         z, c_p = self._posture_term(q, dt)
@@ -236,32 +284,7 @@ class IK:
         spec = spectrum(J @ WiJt, self._filter, self._threshold, self._zeros_m)
         dq = self._closed_form(J, e, z, WiJt, spec)
         lower, upper, _ = self.limits.box(q, dt)
-        rows = self._inequalities(q, dt)
-        # the closed form is the optimum when it meets every constraint and every joint is inside its range
-        # (the box then contains 0: lower <= 0 <= upper)
-        if (
-            self.shortcut
-            and np.minimum(dq - lower, upper - dq).min() >= 0.0
-            and lower.max() <= 0.0
-            and upper.min() >= 0.0
-            and (rows is None or rows.contains(dq))
-        ):
-            self._guess, self._last_dq = {}, dq
-            return self._result(q, dq, dt, spec, None, None, "closed_form", "closed_form")
-        outside = self.limits.clip_outside(lower, upper, dt)  # in place
-        status = "recovering" if outside.any() else "optimal"
-        box = Box(lower, upper)
-        objective = self._objective(dq, c_p, M, scale, J, spec)
-        # the solution is at most the unconstrained step and at most the widest bound
-        magnitude = min(np.abs(dq).max(), self.limits.velocity_max * dt)
-        dq = self._solve(objective, box, rows, magnitude)
-        tol = 1e-9 * (upper - lower) + 1e-15
-        at_lower, at_upper = dq - lower <= tol, upper - dq <= tol
-        self._guess = dict.fromkeys(np.flatnonzero(at_lower).tolist(), False)
-        self._guess.update((a, True) for a in np.flatnonzero(at_upper & ~at_lower).tolist())
-        return self._result(q, dq, dt, spec, at_lower | at_upper, outside, self.solver, status)
-
-    # -- stages ---------------------------------------------------------------------------------------------
+        return q, J, c_p, M, scale, spec, dq, lower, upper, self._inequalities(q, dt)
 
     def _task_rows(self, q: np.ndarray, dt: float | None) -> tuple[np.ndarray, np.ndarray]:
         """Stacked weighted Jacobian ``J`` (m×nv) and error ``e`` (m) at ``q`` (one kinematics pass).
@@ -363,10 +386,18 @@ class IK:
         return Objective(H, -(H @ x0))
 
     def _solve(
-        self, objective: Objective, box: Box, rows: Inequalities | None, magnitude: float
-    ) -> np.ndarray:
-        """The QP's solution through the backend, warm-started from the last step: daqp from its active set, the
-        other warm-starting backends from its solution."""
+        self, objective: Objective, box: Box, rows: Inequalities | None, x0: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The QP's solution and which joints sit on a bound. daqp is called directly, its working set started from
+        the last step's multipliers (none after a closed-form step); the other backends through qpsolvers, the
+        warm-starting ones from the last step's solution."""
+        if self.solver == "daqp":
+            dq, lam = solve_daqp(objective, box, rows, self._lam, self.solver_options)
+            self._lam, self._last_dq = lam, dq
+            return dq, lam[: dq.size] != 0.0
+        # iterative backends solve for dq / magnitude: the solution is at most the unconstrained step and at most
+        # the widest bound
+        magnitude = min(np.abs(x0).max(), self.limits.velocity_max * dt)
         dq = solve_qp(
             objective,
             box,
@@ -375,10 +406,10 @@ class IK:
             initvals=self._last_dq,
             options=self.solver_options,
             scale=magnitude,
-            active=self._guess,
         )
         self._last_dq = dq
-        return dq
+        tol = 1e-9 * (box.upper - box.lower) + 1e-15
+        return dq, (dq - box.lower <= tol) | (box.upper - dq <= tol)
 
     def _result(
         self,

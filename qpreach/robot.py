@@ -237,10 +237,9 @@ class Robot:
         Raises:
             SingularMetricError: ``M`` is not positive definite.
         """
-        factor, info = lapack.dpotrf(M, lower=0, clean=0)
+        _, solution, info = lapack.dposv(M, rhs, lower=0)  # factor and solve in one LAPACK call
         if info != 0:
             raise self.singular_metric_error(M)
-        solution, info = lapack.dpotrs(factor, rhs, lower=0)
         return solution
 
     def singular_metric_error(self, M: np.ndarray) -> SingularMetricError:

@@ -6,6 +6,7 @@ quadprog, proxqp) are the natural fit; the default is the fastest installed one 
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any
 
@@ -21,6 +22,7 @@ __all__ = [
     "DAQP_EXIT_FLAGS",
     "OPTIONS",
     "PREFERRED",
+    "WARM_ITERATIONS",
     "WARM_START",
     "check_solver",
     "default_solver",
@@ -91,19 +93,18 @@ def solve_qp(
     initvals: np.ndarray | None = None,
     options: dict[str, Any] | None = None,
     scale: float = 1.0,
-    active: dict[int, bool] | None = None,
 ) -> np.ndarray:
     """Minimise ``½ xᵀHx + gᵀx`` subject to ``lower ≤ x ≤ upper`` (and ``A x ≤ b``) with backend ``solver``.
 
-    daqp is called directly (:func:`solve_daqp`, warm-started from ``active``: coordinate → at its upper bound);
-    every other backend through qpsolvers, the warm-starting ones from ``initvals``. ``scale`` is the expected
+    daqp is called directly (:func:`solve_daqp`, cold); every other backend through qpsolvers, the warm-starting
+    ones from ``initvals``. ``scale`` is the expected
     magnitude of ``x``: iterative backends solve for ``y = x / scale`` (``½ yᵀHy + (g/scale)ᵀy``,
     ``A y ≤ b/scale``, same optimum), so that their absolute tolerances act as relative ones on small steps.
     Returns the solution clipped into the box (solvers meet bounds only to their tolerance; the bounds are hard).
     Raises :class:`SolverFailure` naming the solver and its status when no solution comes back.
     """
     if solver == "daqp":
-        return solve_daqp(objective, box, rows, active, options)
+        return solve_daqp(objective, box, rows, None, options)[0]
     H, g = objective
     lower, upper = box
     if solver in _UNSCALED or not (np.isfinite(scale) and scale > 0.0):
@@ -148,19 +149,19 @@ DAQP_EXIT_FLAGS = {
     -5: "nonconvex problem",
     -6: "initial working set overdetermined",
 }
-#: DAQP's constraint sense bits: a working-set constraint (warm start), at its lower bound
-_ACTIVE, _LOWER = 1, 2
 
 
 def solve_daqp(
     objective: Objective,
     box: Box,
     rows: Inequalities | None = None,
-    active: dict[int, bool] | None = None,
+    dual_start: np.ndarray | None = None,
     options: dict[str, Any] | None = None,
-) -> np.ndarray:
-    """:func:`solve_qp` through ``daqp.solve`` on the dense arrays (the box as DAQP's simple bounds), without
-    qpsolvers' problem building; ``active`` (coordinate → at its upper bound) seeds DAQP's working set."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`solve_qp` through ``daqp.solve`` on the dense arrays (the box as DAQP's simple bounds, the rows after
+    it), without qpsolvers' problem building. Returns the solution and DAQP's multipliers (box first, then rows;
+    ``λ < 0`` on a lower bound, ``> 0`` on an upper one, 0 off the working set). ``dual_start``, the multipliers of
+    a previous solve of the same shape, seeds DAQP's working set (one iteration when it is still right)."""
     H, g = objective
     lower, upper = box
     n = g.size
@@ -168,26 +169,39 @@ def solve_daqp(
         A, bupper, blower = _NO_ROWS.get(n), upper, lower
         if A is None:
             A = _NO_ROWS[n] = np.zeros((0, n))
-        sense = np.zeros(n, dtype=np.intc)
+        sense = _SENSE.get(n)
+        if sense is None:
+            sense = _SENSE[n] = np.zeros(n, dtype=np.intc)
     else:
         r = rows.b.size
         A = rows.A
         bupper = np.concatenate([upper, rows.b])
         blower = np.concatenate([lower, np.full(r, -1e30)])  # DAQP's "no bound"
         sense = np.zeros(n + r, dtype=np.intc)
-    for a, up in (active or {}).items():
-        sense[a] = _ACTIVE if up else _ACTIVE | _LOWER
+    settings = {**OPTIONS["daqp"], **options} if options else OPTIONS["daqp"]
     try:
-        x, _, flag, _ = daqp.solve(H, g, A, bupper, blower, sense, **{**OPTIONS["daqp"], **(options or {})})
+        flag = 0
+        if dual_start is not None and dual_start.size == bupper.size:
+            # a right guess settles in a few working-set changes; a stale one can take more than a cold start
+            # (DAQP leaves each wrong constraint one at a time), so it gets WARM_ITERATIONS before a cold solve
+            warm = {**settings, "dual_start": dual_start, "iter_limit": WARM_ITERATIONS}
+            x, fval, flag, info = daqp.solve(H, g, A, bupper, blower, sense, **warm)
+        if flag <= 0:
+            x, fval, flag, info = daqp.solve(H, g, A, bupper, blower, sense, **settings)
     except Exception as exc:  # report the backend's own error types uniformly
         raise SolverFailure("daqp", f"{type(exc).__name__}: {exc}") from exc
-    if flag <= 0 or not np.isfinite(x.sum()):
+    if flag <= 0 or not math.isfinite(fval):
         raise SolverFailure("daqp", f"exit flag {flag} ({DAQP_EXIT_FLAGS.get(flag, 'no solution')})")
     # bounds are met to DAQP's tolerance only; they are hard
-    return np.minimum(np.maximum(x, lower, out=x), upper, out=x)
+    return np.minimum(np.maximum(x, lower, out=x), upper, out=x), info["lam"]
 
 
+#: Iterations a warm-started DAQP solve gets before the problem is solved again from scratch (DAQP's own limit).
+WARM_ITERATIONS = 10
+
+#: DAQP's inputs that do not change (no rows; every constraint a plain inequality), by problem size
 _NO_ROWS: dict[int, np.ndarray] = {}
+_SENSE: dict[int, np.ndarray] = {}
 
 
 def _status(solution: qpsolvers.Solution) -> str:
