@@ -23,8 +23,7 @@ every bound it is the QP's optimum and the solver is skipped.
 
 When it leaves the box, the QP is the H-norm projection of the closed form ``x₀`` on the box (``g = −H x₀``, as
 ``x₀`` is the unconstrained optimum), and ``H = c_p W + JᵀU diag(1 + (α² − c_p)/σ²) UᵀJ`` is formed from the
-stages' results; the backend solves it (daqp directly, its working set warm-started from the last step's active
-set: DESIGN.md, "The QP path").
+stages' results; the backend solves it (daqp directly: DESIGN.md, "The QP path").
 
 :meth:`IK.step` runs named stages, each a method: the task rows (kinematics and errors), the posture term, the
 metric, the spectrum (eigen-decomposition and filter, :mod:`qpreach.spectrum`), the closed form, the bounds
@@ -218,11 +217,9 @@ class IK:
         # (mimic joints); the sparse factor for branched trees (the 36-DOF human: 35 % of the dense fill)
         self._dense_metric = bool(robot.mimic) or _factor_fill(robot.model) >= DENSE_FILL
         self._strict_lower = np.tril(np.ones((robot.nv, robot.nv), dtype=bool), -1)
+        # the last step's solution (closed form or QP): the warm start of the backends that take one
         self._last_dq: np.ndarray | None = None
         self._checked_q_ref: np.ndarray | None = None
-        # the last step's daqp multipliers (its working set, the warm start of the next QP; None after a
-        # closed-form step) and solution
-        self._lam: np.ndarray | None = None
 
     @property
     def filter(self) -> SigmaFilter:
@@ -250,7 +247,7 @@ class IK:
             and np.minimum(dq - lower, upper - dq).min() >= 0.0
             and (rows is None or rows.contains(dq))
         ):
-            self._lam, self._last_dq = None, dq
+            self._last_dq = dq
             return self._result(q, dq, dt, spec, None, None, "closed_form", "closed_form")
         if inside:
             outside, status = None, "optimal"
@@ -388,12 +385,12 @@ class IK:
     def _solve(
         self, objective: Objective, box: Box, rows: Inequalities | None, x0: np.ndarray, dt: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The QP's solution and which joints sit on a bound. daqp is called directly, its working set started from
-        the last step's multipliers (none after a closed-form step); the other backends through qpsolvers, the
-        warm-starting ones from the last step's solution."""
+        """The QP's solution and which joints sit on a bound (for daqp: a nonzero multiplier). daqp is called
+        directly, from scratch (a working set carried over from the last step cost more than it saved: DESIGN.md);
+        the other backends through qpsolvers, the warm-starting ones from the last step's solution."""
         if self.solver == "daqp":
-            dq, lam = solve_daqp(objective, box, rows, self._lam, self.solver_options)
-            self._lam, self._last_dq = lam, dq
+            dq, lam = solve_daqp(objective, box, rows, self.solver_options)
+            self._last_dq = dq
             return dq, lam[: dq.size] != 0.0
         # iterative backends solve for dq / magnitude: the solution is at most the unconstrained step and at most
         # the widest bound

@@ -22,7 +22,6 @@ __all__ = [
     "DAQP_EXIT_FLAGS",
     "OPTIONS",
     "PREFERRED",
-    "WARM_ITERATIONS",
     "WARM_START",
     "check_solver",
     "default_solver",
@@ -104,7 +103,7 @@ def solve_qp(
     Raises :class:`SolverFailure` naming the solver and its status when no solution comes back.
     """
     if solver == "daqp":
-        return solve_daqp(objective, box, rows, None, options)[0]
+        return solve_daqp(objective, box, rows, options)[0]
     H, g = objective
     lower, upper = box
     if solver in _UNSCALED or not (np.isfinite(scale) and scale > 0.0):
@@ -155,13 +154,11 @@ def solve_daqp(
     objective: Objective,
     box: Box,
     rows: Inequalities | None = None,
-    dual_start: np.ndarray | None = None,
     options: dict[str, Any] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`solve_qp` through ``daqp.solve`` on the dense arrays (the box as DAQP's simple bounds, the rows after
     it), without qpsolvers' problem building. Returns the solution and DAQP's multipliers (box first, then rows;
-    ``λ < 0`` on a lower bound, ``> 0`` on an upper one, 0 off the working set). ``dual_start``, the multipliers of
-    a previous solve of the same shape, seeds DAQP's working set (one iteration when it is still right)."""
+    ``λ < 0`` on a lower bound, ``> 0`` on an upper one, 0 off the working set)."""
     H, g = objective
     lower, upper = box
     n = g.size
@@ -180,14 +177,7 @@ def solve_daqp(
         sense = np.zeros(n + r, dtype=np.intc)
     settings = {**OPTIONS["daqp"], **options} if options else OPTIONS["daqp"]
     try:
-        flag = 0
-        if dual_start is not None and dual_start.size == bupper.size:
-            # a right guess settles in a few working-set changes; a stale one can take more than a cold start
-            # (DAQP leaves each wrong constraint one at a time), so it gets WARM_ITERATIONS before a cold solve
-            warm = {**settings, "dual_start": dual_start, "iter_limit": WARM_ITERATIONS}
-            x, fval, flag, info = daqp.solve(H, g, A, bupper, blower, sense, **warm)
-        if flag <= 0:
-            x, fval, flag, info = daqp.solve(H, g, A, bupper, blower, sense, **settings)
+        x, fval, flag, info = daqp.solve(H, g, A, bupper, blower, sense, **settings)
     except Exception as exc:  # report the backend's own error types uniformly
         raise SolverFailure("daqp", f"{type(exc).__name__}: {exc}") from exc
     if flag <= 0 or not math.isfinite(fval):
@@ -195,9 +185,6 @@ def solve_daqp(
     # bounds are met to DAQP's tolerance only; they are hard
     return np.minimum(np.maximum(x, lower, out=x), upper, out=x), info["lam"]
 
-
-#: Iterations a warm-started DAQP solve gets before the problem is solved again from scratch (DAQP's own limit).
-WARM_ITERATIONS = 10
 
 #: DAQP's inputs that do not change (no rows; every constraint a plain inequality), by problem size
 _NO_ROWS: dict[int, np.ndarray] = {}

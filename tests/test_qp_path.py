@@ -1,17 +1,15 @@
 """The QP path of the step (DESIGN.md "The QP path"): H formed from the stages, ``g = −H x₀``, daqp called
-directly and warm-started from the last step's multipliers.
+directly on the dense arrays.
 
-Its answers are checked against daqp and quadprog through qpsolvers, cold, on a reference QP built here from
-DESIGN.md's formulas (Pinocchio's Jacobian and mass matrix, a full SVD of ``J L⁻ᵀ``), to 1e-8 relative, on thousands
-of bounded steps of three robots (the panda with its mimic finger, ur5, the 36-DOF human), taken in sequences so
-that the warm start is used as in a control loop: joints resting on a limit (the box touching zero), many bounds
-active at once, velocity bounds, an ill-conditioned Hessian (c_p = 1e-4). A warm start that cannot be settled
-within :data:`qpreach.solvers.WARM_ITERATIONS` falls through to a cold solve.
+Its answers are checked against daqp and quadprog through qpsolvers on the step's own QP (:meth:`IK.qp`) and on a
+reference QP built here from DESIGN.md's formulas (Pinocchio's Jacobian and mass matrix, a full SVD of ``J L⁻ᵀ``),
+on thousands of bounded steps of three robots (the panda with its mimic finger, ur5, the 36-DOF human), taken in
+sequences as in a control loop: joints resting on a limit (the box touching zero), many bounds active at once,
+velocity bounds, an ill-conditioned Hessian (c_p = 1e-4).
 """
 
 from __future__ import annotations
 
-import daqp
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -19,8 +17,8 @@ import qpsolvers
 from conftest import fraction, frame_pose, interior_configuration, rate_for, reference_metric, reference_rows
 
 import qpreach as qr
-from qpreach.qp import Box, Objective
-from qpreach.solvers import OPTIONS, WARM_ITERATIONS, solve_daqp
+from qpreach.qp import Objective
+from qpreach.solvers import OPTIONS, solve_daqp
 
 #: relative agreement with the backends (‖dq − dq_backend‖∞ / ‖dq_backend‖∞)
 RTOL = 1e-8
@@ -153,42 +151,40 @@ def test_qp_steps_equal_daqp_and_quadprog(step_robots, name):
     )
 
 
-def test_the_warm_start_is_the_last_qp_steps_working_set(step_robots):
-    """After a QP step, the next one starts daqp from its multipliers: on the same problem that is one iteration;
-    after a closed-form step there is no warm start (it would be stale)."""
+def test_daqp_returns_its_multipliers_and_the_step_its_active_bounds(step_robots):
+    """solve_daqp's multipliers are the KKT multipliers of the reference optimum (H dq + g on the bounds: ≤ 0 on
+    a lower bound in DAQP's sign, ≥ 0 on an upper one), and Step.active marks the bounds with a nonzero one."""
     episode = Episode(step_robots["panda"], np.random.default_rng(3), "inertia")
     episode.task.set_target(episode.goal)
     ik = episode.ik(solver="daqp")
+    (H, g), box, _, _ = ik.qp(episode.q0, episode.dt)
+    dq, lam = solve_daqp(Objective(H, g), box)
+    assert relative(dq, solve(H, g, *box, "quadprog")) <= RTOL
+    gradient = H @ dq + g  # KKT: gradient = −λ for DAQP's sign convention (λ < 0 at a lower bound)
+    held = lam != 0.0
+    assert held.any()
+    np.testing.assert_allclose(lam[held], -gradient[held], rtol=1e-9, atol=1e-12 * np.abs(gradient).max())
+    assert np.all(lam[dq - box.lower <= 1e-12] <= 0.0) and np.all(lam[box.upper - dq <= 1e-12] >= 0.0)
     step = ik.step(episode.q0, episode.dt)
-    assert step.solver == "daqp" and ik._lam is not None
-    H, g, lower, upper = episode.reference_qp(episode.q0)
-    n = episode.robot.nv
-    cold = daqp.solve(H, g, np.zeros((0, n)), upper, lower, np.zeros(n, dtype=np.intc), primal_tol=1e-12)
-    warm = daqp.solve(H, g, np.zeros((0, n)), upper, lower, np.zeros(n, dtype=np.intc), primal_tol=1e-12,
-                      dual_start=ik._lam)  # fmt: skip
-    assert warm[3]["iterations"] == 1 < cold[3]["iterations"]
-    np.testing.assert_array_equal(step.active, ik._lam != 0.0)
-    episode.task.set_target(frame_pose(episode.robot, step.q, episode.robot.end_effector))
-    free = qr.IK(episode.robot, episode.task, metric=episode.metric, solver="daqp")
-    free._lam = ik._lam
-    home = interior_configuration(episode.robot, np.random.default_rng(0), margin=0.3)
-    episode.task.set_target(frame_pose(episode.robot, home, episode.robot.end_effector))
-    assert free.step(home, 0.01).solver == "closed_form" and free._lam is None
+    np.testing.assert_array_equal(step.active, held)
 
 
-def test_a_stale_warm_start_falls_through_to_a_cold_solve(step_robots):
-    """Multipliers of the wrong sign on every bound: DAQP cannot leave them all within WARM_ITERATIONS, and the
-    solve starts again from scratch, with the same optimum."""
-    episode = Episode(step_robots["gepetto_human"], np.random.default_rng(11), "identity")
-    episode.task.set_target(episode.goal)
-    H, g, lower, upper = episode.reference_qp(episode.q0)
-    reference = solve(H, g, lower, upper, "quadprog")
-    n = episode.robot.nv
-    stale = np.where(reference - lower <= 1e-12, 1.0, -1.0)  # pulling every coordinate off its own side
-    A, sense = np.zeros((0, n)), np.zeros(n, dtype=np.intc)
-    warm_only = daqp.solve(
-        H, g, A, upper, lower, sense, primal_tol=1e-12, dual_start=stale, iter_limit=WARM_ITERATIONS
-    )
-    assert warm_only[2] == -4  # DAQP's iteration limit: the warm start alone does not settle it
-    x, _ = solve_daqp(Objective(H, g), Box(lower, upper), dual_start=stale)
-    assert relative(x, reference) <= RTOL
+def test_the_warm_start_of_the_other_backends_is_the_last_step():
+    """The warm start of the backends that take one (qpsolvers' initvals) is the last step's solution, also after a
+    closed-form step: it never goes back to an older QP solution."""
+    robot = qr.load_robot("panda", mimic=False)
+    task = qr.FrameTask(robot.end_effector)
+    ik = qr.IK(robot, task, solver="proxqp")
+    lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    q = np.clip(robot.q_rest, lo, hi)
+    pose = frame_pose(robot, q, robot.end_effector)
+    task.set_target(
+        pin.SE3(pose.rotation, pose.translation + np.array([0.3, 0.0, 0.0]))
+    )  # velocity-bound: QP
+    bounded = ik.step(q, 0.01)
+    assert bounded.solver == "proxqp" and np.array_equal(ik._last_dq, bounded.dq)
+    task.set_target(
+        pin.SE3(pose.rotation, pose.translation + np.array([1e-4, 0.0, 0.0]))
+    )  # tiny: closed form
+    free = ik.step(q, 0.01)
+    assert free.solver == "closed_form" and np.array_equal(ik._last_dq, free.dq)
