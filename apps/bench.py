@@ -641,15 +641,22 @@ def _plot_scaling(path: Path, points: list[dict[str, Any]], solver: str) -> Path
     def series(name: str, key: str) -> np.ndarray:
         return np.array([p["libraries"][name].get(key) or np.nan for p in points], dtype=float)
 
-    ax.plot(
-        dof, series("qpreach", "closed_form_median_us"), "o-", color="C0", label="qpreach, closed-form steps"
+    def plot(values: np.ndarray, style: str, **kwargs: Any) -> None:
+        known = np.isfinite(values)  # a scene may have no step on one path
+        ax.plot(dof[known], values[known], style, **kwargs)
+
+    plot(series("qpreach", "closed_form_median_us"), "o-", color="C0", label="qpreach, closed-form steps")
+    plot(
+        series("qpreach", "qp_steps_median_us"),
+        "s",
+        color="C1",
+        label="qpreach, QP-path steps (scenes that have some)",
     )
-    ax.plot(dof, series("qpreach", "qp_steps_median_us"), "s-", color="C1", label="qpreach, QP-path steps")
-    ax.plot(
-        dof, series("qpreach-qp", "median_us"), "^:", color="C1", lw=1, label="qpreach, every step through QP"
+    plot(
+        series("qpreach-qp", "median_us"), "^:", color="C1", lw=1, label="qpreach, every step through the QP"
     )
     for name, color in (("mink", "C2"), ("pink", "C3")):
-        ax.plot(dof, series(name, "median_us"), "o--", color=color, label=f"{name} (every step)")
+        plot(series(name, "median_us"), "o--", color=color, label=f"{name} (every step)")
     for p in points:
         fraction = p["libraries"]["qpreach"].get("closed_form_fraction")
         ax.annotate(
