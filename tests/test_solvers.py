@@ -12,13 +12,13 @@ each backend's ``IK.step`` (``shortcut=False``) against it.
 
 Tolerances, from 360 such problems (both robots, both metrics, the three cases, 30 seeds; the test runs 12 of
 them). The active-set and proximal backends daqp, quadprog and proxqp land on the optimum: ``dq`` agrees to 1e-6
-rad (measured ≤ 2.7e-9 for daqp and quadprog, 3.1e-7 for proxqp). The others stop on residuals and duality gaps:
+rad (measured ≤ 4e-9 for daqp and quadprog, 7e-7 for proxqp). The others stop on residuals and duality gaps:
 interior-point methods (clarabel, cvxopt, ECOS, piqp), HiGHS's QP solver, proximal ALM at 1e-10 (qpalm) and ADMM
 (osqp, whose polishing is exact when it succeeds; scs). With the inertia metric H is very ill-conditioned (cond(H)
 up to 6e9 on gepetto_human: W = M n / tr M has eigenvalues from 1e-3 to 12, and along the light distal segments
 the only curvature is the small null-space term ``c_p N``), so a tiny objective error moves ``dq`` far along those
 flat directions — up to 0.14 rad for piqp, 7e-2 for HiGHS, 3e-2 for ECOS and clarabel, 1e-2 for osqp, 2e-5 for
-cvxopt and scs — while the objective stays close to the optimum: relative gaps measured ≤ 2.8e-6 (piqp), 1.4e-6
+cvxopt and scs — while the objective stays close to the optimum: relative gaps measured ≤ 2.8e-6 (piqp), 1.1e-7
 (ECOS), 9e-8 (clarabel), 1.4e-8 (osqp), 1.3e-9 (scs), 3e-11 (cvxopt), 7e-11 (qpalm); HiGHS up to 7e-4 on the
 smallest steps (HiGHS's figures are from the earlier run of this sweep: it takes over 30 minutes here). For them the test asserts what their
 stopping rules guarantee: feasibility, and an objective within :data:`OBJECTIVE_RTOL` of the optimum (relative;
@@ -45,8 +45,9 @@ DQ_TOL = 1e-6  # rad
 #: relative objective tolerance of the other backends (default 1e-7)
 OBJECTIVE_RTOL = {"clarabel": 1e-6, "piqp": 1e-5, "ecos": 1e-5, "highs": 3e-3}
 DT = 0.02  # s
-#: The known failure (README, "QP backends"): ECOS stops with exit flag 10 ("Close to optimal solution found") at
-#: the 1e-10 tolerances of qpreach.solvers.OPTIONS on 1 of the 360 problems, which qpsolvers reports as no solution;
+#: The known failure (README, "QP backends"): ECOS can stop with exit flag 10 ("Close to optimal solution found") at
+#: the 1e-10 tolerances of qpreach.solvers.OPTIONS (0 of the 360 problems now, 1 before g = −H x₀; step 58 of the
+#: benchmark's human23-limit scene), which qpsolvers reports as no solution;
 #: the step raises SolverFailure naming ECOS and that status. OSQP at 1e-9 may end "solved inaccurate" (0 of 360 now).
 KNOWN_FAILURES = {"ecos": "status 10 (Close to optimal solution found)", "osqp": "inaccurate"}
 REFERENCE_SOLVER = next(s for s in ("quadprog", "daqp", "proxqp") if s in qpsolvers.available_solvers)
