@@ -107,7 +107,10 @@ class RotationBoxes:
                 frame = scene.add_frame(
                     node, wxyz=_wxyz(rotation), position=position, axes_length=0.055, axes_radius=0.0035
                 )
-                box = scene.add_box(f"{node}/box", color=color, dimensions=BOX_SIZE)
+                # no shadow: the rows float above the scene, a blob under them would read as an object
+                box = scene.add_box(
+                    f"{node}/box", color=color, dimensions=BOX_SIZE, cast_shadow=False, receive_shadow=False
+                )
                 self._handles += [frame, box]
             label = scene.add_label(
                 f"{base}/{row}_label",

@@ -120,27 +120,45 @@ def geometry_corners(robot: Robot, q: np.ndarray) -> np.ndarray:
     return np.concatenate(corners)
 
 
+def swept_corners(robot: Robot, q: np.ndarray, samples: Sequence[int], count: int = 40) -> np.ndarray:
+    """:func:`geometry_corners` at ``samples`` of the motion ``q`` (T, nq), thinned to at most ``count`` of them.
+
+    The box the robot sweeps: a reaching hand leaves the box of the first posture, and a neighbour laid out
+    beside it must stay clear of it.
+    """
+    chosen = np.unique(np.asarray(samples, dtype=int))
+    if chosen.size > count:
+        chosen = chosen[np.linspace(0, chosen.size - 1, count).round().astype(int)]
+    return np.concatenate([geometry_corners(robot, q[k]) for k in chosen])
+
+
 def track_extent(points: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper corners (m) of the axis-aligned box around all ``points`` arrays (N, 3)."""
-    allpoints = np.concatenate([np.asarray(p).reshape(-1, 3) for p in points])
+    """Lower and upper corners (m) of the axis-aligned box around the finite rows of all ``points`` (N, 3)."""
+    allpoints = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 3) for p in points])
+    allpoints = allpoints[np.all(np.isfinite(allpoints), axis=1)]
+    if not len(allpoints):
+        return np.zeros(3), np.zeros(3)
     return allpoints.min(axis=0), allpoints.max(axis=0)
 
 
-def side_by_side_spacing(extents: Sequence[tuple[np.ndarray, np.ndarray]], margin: float = 0.3) -> float:
-    """Distance (m) between neighbouring tracks laid out side by side: the widest track (y) plus ``margin``."""
-    widths = [float(hi[1] - lo[1]) for lo, hi in extents] or [1.0]
-    return max(widths) + margin
+def side_by_side_offsets(
+    extents: Sequence[tuple[np.ndarray, np.ndarray]], margin: float = 0.3
+) -> list[float]:
+    """World-y offsets (m) of tracks laid out side by side, the first at 0: each box starts ``margin`` past the
+    end of the previous one (along +y, the subjects' left), whatever their widths."""
+    offsets, edge = [], None
+    for lo, hi in extents:
+        offset = 0.0 if edge is None else edge + margin - float(lo[1])
+        offsets.append(offset)
+        edge = float(hi[1]) + offset
+    return offsets
 
 
-def add_stage(server: viser.ViserServer, lower: np.ndarray, upper: np.ndarray) -> None:
-    """Floor grid under the lowest point and an initial camera looking at the box ``lower``-``upper`` (m).
-
-    The camera stands in front of the subjects and to their right (+x, −y), above, at a distance that frames
-    the whole box.
-    """
+def add_floor(server: viser.ViserServer, lower: np.ndarray, upper: np.ndarray) -> viser.SceneNodeHandle:
+    """Floor grid (0.1 m cells, 0.5 m sections) under the box ``lower``-``upper`` (m), twice its size."""
     centre = 0.5 * (lower + upper)
     size = float(np.linalg.norm(upper - lower)) or 1.0
-    server.scene.add_grid(
+    return server.scene.add_grid(
         "/floor",
         width=max(4.0, 2 * size),
         height=max(4.0, 2 * size),
@@ -148,7 +166,3 @@ def add_stage(server: viser.ViserServer, lower: np.ndarray, upper: np.ndarray) -
         section_size=0.5,
         position=(centre[0], centre[1], float(lower[2]) - 1e-3),
     )
-    direction = np.array([1.0, -0.75, 0.45])
-    server.initial_camera.look_at = tuple(centre)
-    server.initial_camera.position = tuple(centre + 1.15 * size * direction / np.linalg.norm(direction))
-    server.initial_camera.up = (0.0, 0.0, 1.0)

@@ -3,46 +3,58 @@
 The server listens on ``127.0.0.1`` unless another host is asked for. A busy port is not an error: the next
 free one is taken and the change reported. Files that cannot be read are reported on stderr and in the page
 (a panel entry and a notification to every browser that connects), and the others are shown; with no
-readable file at all the page still serves, with the errors.
+readable file at all the page still serves, with the errors. Every browser connected to one viewer sees the
+same timeline (the page says so); cameras are per browser.
 """
 
 from __future__ import annotations
 
 import errno
+import os
 import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
+from datetime import datetime
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..exceptions import QPReachError, ViewerError
 from .boxes import RotationBoxes
+from .camera import PRESETS, apply_pose, follow, frame_box, preset_direction
+from .captured import CaptureOptions, load_capture_track
+from .joints import choose_joints, default_joints
+from .keyboard import add_keys, keys_markdown
+from .navigator import MovementNavigator
 from .overlays import OVERLAYS, TrackOverlays
-from .plots import Plots
+from .plots import Plots, legend_html
+from .recording import FRAME_RATES, check_output, record_video, save_picture, video_instants
 from .scene import (
     LAYOUTS,
     OVERLAY_OPACITY,
     RobotView,
-    add_stage,
-    geometry_corners,
-    side_by_side_spacing,
+    add_floor,
+    side_by_side_offsets,
+    swept_corners,
     track_color,
     track_extent,
     track_node,
 )
 from .timeline import SharedTimeline, TimelineControls
-from .tracks import Source, Track, load_tracks, one_line
+from .tracks import Source, Track, load_tracks, number_repeated_names, one_line
 
 if TYPE_CHECKING:
     import viser
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
-#: Shortest interval (s) between two plot redraws while playing (plots cost more than poses).
-PLOT_PERIOD = 0.1
+#: Video sizes offered (height, width), pixels.
+VIDEO_SIZES = {"320 × 176": (176, 320), "640 × 352": (352, 640), "1280 × 720": (720, 1280)}
+#: Most joint plots shown at once.
+MAX_JOINT_PLOTS = 8
 
 
 def _stderr(message: str) -> None:
@@ -71,11 +83,29 @@ def check_address(host: str, port: int) -> None:
                 raise ViewerError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
 
 
+def open_server(host: str, port: int, log: Callable[[str], None], command: str) -> viser.ViserServer:
+    """A Viser server on ``host``:``port`` (the next free port if it is busy, which ``log`` is told)."""
+    import viser
+
+    check_address(host, port)
+    server = viser.ViserServer(host=host, port=port, label="qpreach", verbose=False)
+    bound = int(server.get_port())
+    if port not in (0, bound):
+        log(f"qpreach {command}: port {port} is busy; serving on port {bound} instead")
+    server.gui.configure_theme(control_width="large", show_share_button=False)
+    return server
+
+
+def url_of(host: str, port: int) -> str:
+    """Address of a page (``http://host:port``; an IPv6 host in brackets)."""
+    return f"http://[{host}]:{port}" if ":" in host else f"http://{host}:{port}"
+
+
 class Viewer:
     """A running viewer over ``tracks``: robots, overlays, plots and timeline in a Viser page.
 
     Build it with :func:`serve`. :attr:`index` is the shared instant shown; :meth:`show` moves it (as the
-    slider does). :attr:`errors` lists the sources that could not be shown.
+    slider does). :attr:`errors` lists what could not be shown.
 
     Attributes:
         server: the :class:`viser.ViserServer`.
@@ -83,6 +113,8 @@ class Viewer:
         requested_port: the port asked for.
         tracks: the motions shown; :attr:`robots` their robot views (``None`` for marker-only tracks).
         timeline: the shared timeline; :attr:`controls` its widgets (slider, play, ...).
+        save_dir: folder where videos and pictures are written.
+        exports: the files written by the page's export buttons, in order.
     """
 
     def __init__(
@@ -93,89 +125,137 @@ class Viewer:
         port: int = DEFAULT_PORT,
         layout: str = "overlaid",
         log: Callable[[str], None] = _stderr,
+        joints: str | None = None,
+        save_dir: str | os.PathLike[str] = ".",
+        notes: Sequence[str] = (),
     ) -> None:
-        import viser
-
         if layout not in LAYOUTS:
             raise ViewerError(f"unknown layout {layout!r}; valid layouts: {', '.join(LAYOUTS)}")
-        check_address(host, port)
         self.tracks = tracks
         self.errors = list(errors)
+        self.notes = list(notes)
         self.host = host
         self.requested_port = port
+        self.save_dir = Path(save_dir)
+        self.exports: list[Path] = []
         self._log = log
         self._lock = threading.RLock()
+        self._export_lock = threading.Lock()
         self._last_plot = 0.0
+        self._following: set[int] = set()
+        self._typed = ""
+        self._presets: dict[int, str] = {}
         self.index = 0
         for message in self.errors:
             log(f"qpreach view: {message}")
 
-        self.server = viser.ViserServer(host=host, port=port, label="qpreach", verbose=False)
+        self.server = open_server(host, port, log, "view")
         self.port = int(self.server.get_port())
-        if port not in (0, self.port):
-            log(f"qpreach view: port {port} is busy; serving on port {self.port} instead")
         try:
-            self._build(layout)
+            self._build(layout, joints)
         except BaseException:
             self.server.stop()  # no half-built server left listening
             raise
 
-    def _build(self, layout: str) -> None:
+    def _build(self, layout: str, joints: str | None) -> None:
         """Scene, panels and callbacks; the page is usable once this returns."""
         tracks = self.tracks
-        self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.timeline = SharedTimeline([t.t for t in tracks])
         self.nodes = [self.server.scene.add_frame(track_node(k), show_axes=False) for k in range(len(tracks))]
         self.robots = [self._add_robot(k, track) for k, track in enumerate(tracks)]
-        self._build_problems()  # after the robots, whose geometry may fail to load
         self.overlays = [TrackOverlays(self.server, k, track) for k, track in enumerate(tracks)]
         self.boxes = RotationBoxes(self.server)
         self._extents = [self._extent(k, track) for k, track in enumerate(tracks)]
-        if tracks:
-            lower, upper = track_extent([np.stack(e) for e in self._extents])
-            if any(t.rotations is not None for t in tracks):
-                upper = upper + np.array([0.0, 0.0, self.boxes.height])
-            add_stage(self.server, lower, upper)
+        self.floor = None
         self.controls = TimelineControls(self.server, self.timeline, self._draw)
+        self._build_timeline_notes()
+        self.navigator = MovementNavigator(self.server, tracks, self.jump)
+        self._build_camera_controls()
         self._build_overlay_controls()
         self._build_metrics()
+        self._build_export()
+        self._build_problems()  # after the robots, whose geometry may fail to load
         self.server.gui.main_panel.dock_right()
         self.server.gui.main_panel.set_width(420)
         self.plots: Plots | None = None
         if tracks:  # plots in a panel of their own, docked left, so that they are seen beside the scene
             panel = self.server.gui.add_panel()
             with panel.add_tab("Plots"):
+                self.server.gui.add_html(f"<div style='font-size:0.85em'>{legend_html(tracks)}</div>")
                 self.plots = Plots(self.server, tracks, self.timeline)
+                self.joint_input = self.server.gui.add_text(
+                    "Joints", initial_value="", hint="joint names or patterns (right_*), comma-separated"
+                )
             panel.dock_left()
             panel.set_width(440)
             self.plots.whole_toggle.on_update(lambda _: self._toggle_whole())
+            self.set_joints(joints if joints is not None else self._default_joints())
+            self.joint_input.on_update(lambda event: self._joints_typed(event))
+        self.keys = add_keys(
+            self.server,
+            {
+                "play / pause": self.controls.toggle,
+                "previous frame": lambda: self.controls.key_step(-1),
+                "next frame": lambda: self.controls.key_step(+1),
+                "previous movement": lambda: self.navigator.step(-1),
+                "next movement": lambda: self.navigator.step(+1),
+                "first frame": lambda: self.show(0),
+                "last frame": lambda: self.show(len(self.timeline) - 1),
+            },
+        )
         self.set_layout(layout)
         self.server.on_client_connect(self._greet)
+        self.server.on_client_disconnect(lambda client: self._client_left(client))
         self.show(0)
 
     # -- construction -----------------------------------------------------------------------------------------
     @property
     def url(self) -> str:
         """Address of the page (``http://host:port``; an IPv6 host in brackets)."""
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}"
+        return url_of(self.host, self.port)
+
+    def _build_timeline_notes(self) -> None:
+        gui = self.server.gui
+        with self.controls.folder:
+            self.sharing = gui.add_markdown(self._sharing_text(0))
+            gui.add_markdown(keys_markdown())
+
+    def _sharing_text(self, clients: int) -> str:
+        return (
+            f"*One timeline for every browser on this viewer ({clients} connected): "
+            "moving it here moves it there; cameras are each browser's own.*"
+        )
 
     def _build_problems(self) -> None:
         gui = self.server.gui
         if not self.tracks:
             gui.add_markdown("**No motion to show**: none of the files could be read.")
-        self.problems = None
-        if self.errors:
-            with gui.add_folder("Problems"):
-                self.problems = gui.add_markdown("\n".join(f"- ⚠ {e}" for e in self.errors))
+        with gui.add_folder("Problems", visible=bool(self.errors)) as self.problems_folder:
+            self.problems = gui.add_markdown(self._problems_text())
+        if self.notes:
+            with gui.add_folder("About the files"):
+                gui.add_markdown("\n".join(f"- {n}" for n in self.notes))
+
+    def _problems_text(self) -> str:
+        return "\n".join(f"- ⚠ {e}" for e in self.errors)
+
+    def report(self, message: str, client: viser.ClientHandle | None = None) -> None:
+        """Tell the user about bad input: stderr, the Problems folder, and a notification in the page(s)."""
+        message = one_line(message)
+        self.errors.append(message)
+        self._log(f"qpreach view: {message}")
+        self.problems.content = self._problems_text()
+        self.problems_folder.visible = True
+        targets = [client] if client is not None else list(self.server.get_clients().values())
+        for target in targets:
+            target.add_notification("Cannot do that", message, color="red", auto_close_seconds=20.0)
 
     def _add_robot(self, k: int, track: Track) -> RobotView | None:
         if track.robot is None:
             return None
+        tint = track_color(k) if len(self.tracks) > 1 else None
         try:
-            return RobotView(
-                self.server, track.robot, f"{track_node(k)}/robot", None if k == 0 else track_color(k)
-            )
+            return RobotView(self.server, track.robot, f"{track_node(k)}/robot", tint)
         except (QPReachError, ImportError, OSError, ValueError, RuntimeError) as exc:
             message = one_line(
                 f"{track.source}: robot {track.robot.name!r} cannot be drawn ({exc}); showing its paths only"
@@ -185,10 +265,44 @@ class Viewer:
             return None
 
     def _extent(self, k: int, track: Track) -> tuple[np.ndarray, np.ndarray]:
-        points = [track.positions]
+        """The box (m) that track ``k`` sweeps: its hand path, markers and robot geometry."""
+        points = [track.positions, *track.motion.markers.values()]
         if self.robots[k] is not None:
-            points.append(geometry_corners(track.robot, track.motion.q[0]))
-        return track_extent(points)
+            samples = [s for m in track.movements for s in (m.start, (m.start + m.stop) // 2, m.stop)]
+            points.append(swept_corners(track.robot, track.motion.q, [0, *samples]))
+        lower, upper = track_extent(points)
+        if track.rotations is not None:
+            upper = upper + np.array([0.0, 0.0, self.boxes.height])
+        return lower, upper
+
+    def _build_camera_controls(self) -> None:
+        gui = self.server.gui
+        with gui.add_folder("Camera"):
+            self.camera_buttons = gui.add_button_group("View", ("¾", "Front", "Side", "Top"))
+            self.follow_toggle = gui.add_checkbox("Follow the hand", initial_value=False)
+            self.shadow_toggle = gui.add_checkbox(
+                "Shadows", initial_value=True, hint="off: faster in software WebGL (a browser without a GPU)"
+            )
+        self.shadow_toggle.on_update(
+            lambda _: self.server.scene.configure_default_lights(cast_shadow=bool(self.shadow_toggle.value))
+        )
+        names = dict(zip(("¾", "Front", "Side", "Top"), PRESETS, strict=True))
+
+        @self.camera_buttons.on_click
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self.set_camera(event.client, names[str(event.target.value)])
+
+        @self.follow_toggle.on_update
+        def _(event: viser.GuiEvent) -> None:
+            # a shared checkbox: the browser that ticks it follows; the others keep their camera
+            if event.client is None:
+                return
+            if self.follow_toggle.value:
+                self._following.add(event.client.client_id)
+                self._follow(event.client)
+            else:
+                self._following.discard(event.client.client_id)
 
     def _build_overlay_controls(self) -> None:
         gui = self.server.gui
@@ -197,24 +311,68 @@ class Viewer:
                 name: gui.add_checkbox(name.capitalize(), initial_value=True) for name in OVERLAYS
             }
             names = [t.name for t in self.tracks]
-            self.box_track = gui.add_dropdown("Boxes of", names or ["-"], visible=len(names) > 1)
+            self.track_choice = gui.add_dropdown(
+                "Track", names or ["-"], visible=len(names) > 1, hint="boxes, movements, plot window, follow"
+            )
             self.layout = gui.add_dropdown("Layout", LAYOUTS, visible=len(names) > 1)
         for name, toggle in self.overlay_toggles.items():
             toggle.on_update(
                 lambda _, name=name: self.set_overlay(name, bool(self.overlay_toggles[name].value))
             )
-        self.box_track.on_update(lambda _: self._draw(self.index, force=True))
+        self.track_choice.on_update(lambda _: self._track_chosen())
         self.layout.on_update(lambda _: self.set_layout(str(self.layout.value)))
 
     def _build_metrics(self) -> None:
         with self.server.gui.add_folder("Current movement"):
             self.metrics = self.server.gui.add_markdown("")
 
+    def _build_export(self) -> None:
+        gui = self.server.gui
+        with gui.add_folder("Export", expand_by_default=False):
+            self.export_range = gui.add_dropdown("Range", ("current movement", "whole timeline"))
+            self.export_fps = gui.add_dropdown(
+                "Frames/s", tuple(str(f) for f in FRAME_RATES), initial_value="30"
+            )
+            self.export_size = gui.add_dropdown("Size", tuple(VIDEO_SIZES), initial_value="640 × 352")
+            self.record_button = gui.add_button("Record video (MP4)", disabled=not self.tracks)
+            self.picture_button = gui.add_button("Save picture with plots (PNG)", disabled=not self.tracks)
+            self.export_progress = gui.add_progress_bar(0.0, visible=False)
+            self.export_status = gui.add_markdown(f"Files go to `{self.save_dir.resolve()}`")
+
+        @self.record_button.on_click
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self._export(event.client, self.record)
+
+        @self.picture_button.on_click
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self._export(event.client, self.save_picture)
+
     def _greet(self, client: viser.ClientHandle) -> None:
         for message in self.errors:
             client.add_notification("Cannot show a file", message, color="red", auto_close_seconds=None)
+        self.sharing.content = self._sharing_text(len(self.server.get_clients()))
+
+        @client.camera.on_update
+        def _(camera: viser.CameraHandle) -> None:
+            # the first report of a browser's camera gives its canvas shape: frame the scene for it, once
+            if client.client_id not in self._presets:
+                self.set_camera(client, "three-quarter")
+
+    def _client_left(self, client: viser.ClientHandle) -> None:
+        self._following.discard(client.client_id)
+        self._presets.pop(client.client_id, None)
+        self.sharing.content = self._sharing_text(len(self.server.get_clients()))
 
     # -- state ------------------------------------------------------------------------------------------------
+    @property
+    def chosen_track(self) -> int:
+        """The track whose boxes, movements, plot window and hand the controls follow."""
+        names = [t.name for t in self.tracks]
+        value = str(self.track_choice.value)
+        return names.index(value) if value in names else 0
+
     def samples(self, index: int | None = None) -> list[int]:
         """Sample of each track shown at shared instant ``index`` (default: the one shown)."""
         index = self.index if index is None else index
@@ -232,36 +390,58 @@ class Viewer:
         else:
             self._draw(index, force=True)
 
+    def jump(self, track: int, movement: int) -> None:
+        """Show the first sample of movement ``movement`` of track ``track`` (the plots' window follows)."""
+        self.controls.playback.pause()
+        view = self.tracks[track].movements[movement]
+        self.show(self.timeline.index_at(view.t_start))
+        self.controls.paused()
+
+    def pose_scene(self, index: int) -> None:
+        """Pose the scene alone (robots, overlays, boxes, cameras that follow) at shared instant ``index``:
+        what a video frame needs; the panels are left as they are."""
+        with self._lock, self.server.atomic():
+            self._pose_scene(min(max(int(index), 0), len(self.timeline) - 1))
+
+    def _pose_scene(self, index: int) -> tuple[list[int], list[int]]:
+        samples = self.samples(index)
+        movements = self.movements(index)
+        for robot, track, sample in zip(self.robots, self.tracks, samples, strict=True):
+            if robot is not None:
+                robot.display(track.motion.q[sample])
+        for overlay, sample, movement in zip(self.overlays, samples, movements, strict=True):
+            overlay.update(sample, movement)
+        if self.tracks:
+            k = self.chosen_track
+            self.boxes.show(k, self.tracks[k], movements[k], top=float(self._extents[k][1][2]))
+            for client in self._following_clients():
+                self._follow(client, samples[k])
+        return samples, movements
+
     def _draw(self, index: int, force: bool = False) -> None:
-        with self._lock:
+        with self._lock, self.server.atomic():
             index = min(max(int(index), 0), len(self.timeline) - 1)
-            samples = self.samples(index)
-            movements = self.movements(index)
-            for robot, track, sample in zip(self.robots, self.tracks, samples, strict=True):
-                if robot is not None:
-                    robot.display(track.motion.q[sample])
-            for overlay, sample, movement in zip(self.overlays, samples, movements, strict=True):
-                overlay.update(sample, movement)
+            _, movements = self._pose_scene(index)
             if self.tracks:
-                k = self._box_track()
-                self.boxes.show(k, self.tracks[k], movements[k], top=float(self._extents[k][1][2]))
+                k = self.chosen_track
+                self.navigator.show(movements[k])
                 description = self._describe(movements)
                 if self.metrics.content != description:  # the page re-renders markdown it is sent
                     self.metrics.content = description
             now = time.monotonic()
             playing = self.controls.playback.playing
-            if self.plots is not None and (force or not playing or now - self._last_plot >= PLOT_PERIOD):
+            if self.plots is not None and (
+                force or not playing or now - self._last_plot >= self.plots.period()
+            ):
                 self.plots.update(index, movements)
                 self._last_plot = now
             self.index = index  # last: what is drawn is complete
 
-    def _box_track(self) -> int:
-        names = [t.name for t in self.tracks]
-        value = str(self.box_track.value)
-        return names.index(value) if value in names else 0
-
     def _describe(self, movements: list[int]) -> str:
-        rows = ["| motion | movement | LI % | dr_max | final error |", "|---|---|---|---|---|"]
+        rows = [
+            "| motion | movement | LI % | dr_max | duration | final error |",
+            "|---|---|---|---|---|---|",
+        ]
         for track, m in zip(self.tracks, movements, strict=True):
             view = track.movements[m]
             li = "–" if view.linearity_index is None else f"{view.linearity_index:.2f}"
@@ -275,7 +455,8 @@ class Viewer:
             if not view.reached:
                 final += " (not reached)"
             rows.append(
-                f"| {track.name} | {view.label} ({m + 1}/{len(track.movements)}) | {li} | {dr} | {final} |"
+                f"| {track.name} | {view.label} ({m + 1}/{len(track.movements)}) | {li} | {dr} | "
+                f"{view.duration:.2f} s | {final} |"
             )
         return "\n".join(rows)
 
@@ -287,25 +468,208 @@ class Viewer:
             for overlay in self.overlays:
                 overlay.set_shown(name, shown)
 
+    def _track_chosen(self) -> None:
+        k = self.chosen_track
+        self.navigator.set_track(k)
+        if self.plots is not None:
+            self.plots.track = k
+        self._draw(self.index, force=True)
+
+    # -- layout and cameras -----------------------------------------------------------------------------------
+    def offsets(self, layout: str | None = None) -> list[float]:
+        """World-y offset (m) of each track in ``layout`` (default: the current one)."""
+        layout = str(self.layout.value) if layout is None else layout
+        if layout == "overlaid":
+            return [0.0] * len(self.tracks)
+        return side_by_side_offsets(self._extents)
+
+    def scene_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper corners (m, world) of everything shown in the current layout."""
+        if not self.tracks:
+            return np.array([-0.5, -0.5, 0.0]), np.array([0.5, 0.5, 1.0])
+        shifted = [
+            np.stack([lo, hi]) + np.array([0.0, dy, 0.0])
+            for (lo, hi), dy in zip(self._extents, self.offsets(), strict=True)
+        ]
+        return track_extent(shifted)
+
     def set_layout(self, layout: str) -> None:
-        """``"overlaid"`` (every track at the origin) or ``"side by side"`` (offset along world y)."""
+        """``"overlaid"`` (every track at the origin) or ``"side by side"`` (offset along world y, each clear of
+        the box its neighbour sweeps); every browser's camera is reframed so that every robot is in view."""
         if layout not in LAYOUTS:
             raise ViewerError(f"unknown layout {layout!r}; valid layouts: {', '.join(LAYOUTS)}")
-        spacing = side_by_side_spacing(self._extents)
         with self._lock:
             if self.layout.value != layout:
-                self.layout.value = layout
-            for k in range(len(self.tracks)):
-                offset = 0.0 if layout == "overlaid" else k * spacing
+                self.layout.value = layout  # its callback comes back here
+                return
+            for k, offset in enumerate(self.offsets(layout)):
                 self.nodes[k].position = (0.0, offset, 0.0)
                 robot = self.robots[k]
-                if robot is not None and robot.tinted:
+                if robot is not None and k > 0:
                     robot.set_opacity(OVERLAY_OPACITY if layout == "overlaid" else 1.0)
+            lower, upper = self.scene_box()
+            if self.floor is not None:
+                self.floor.remove()
+            self.floor = add_floor(self.server, lower, upper)
+            pose = frame_box(lower, upper, preset_direction("three-quarter"), fov=np.radians(75), aspect=1.0)
+            apply_pose(self.server.initial_camera, pose)
+            for client in self.server.get_clients().values():
+                self.set_camera(client, self._presets.get(client.client_id, "three-quarter"))
 
+    def set_camera(self, client: viser.ClientHandle, preset: str) -> None:
+        """Frame the whole scene from preset ``preset`` (:data:`~qpreach.viewer.camera.PRESETS`) in ``client``."""
+        direction = preset_direction(preset)
+        self._presets[client.client_id] = preset
+        camera = client.camera
+        ready = camera.update_timestamp != 0.0  # the browser has told its canvas size
+        fov = float(camera.fov) if ready and camera.fov > 0 else np.radians(75)
+        aspect = float(camera.aspect) if ready and camera.aspect > 0 else 1.0
+        lower, upper = self.scene_box()
+        with client.atomic():
+            apply_pose(camera, frame_box(lower, upper, direction, fov, aspect))
+        if client.client_id in self._following:
+            self._follow(client)
+
+    def hand_position(self, sample: int | None = None) -> np.ndarray:
+        """World position (m) of the chosen track's hand at ``sample`` (default: the one shown), layout included."""
+        k = self.chosen_track
+        sample = self.samples()[k] if sample is None else sample
+        return self.tracks[k].positions[sample] + np.array([0.0, self.offsets()[k], 0.0])
+
+    def _following_clients(self) -> list[viser.ClientHandle]:
+        clients = self.server.get_clients()
+        return [clients[c] for c in self._following if c in clients]
+
+    def _follow(self, client: viser.ClientHandle, sample: int | None = None) -> None:
+        if not self.tracks or client.camera.update_timestamp == 0.0:
+            return
+        point = self.hand_position(sample)
+        if np.all(np.isfinite(point)):
+            follow(client.camera, point)
+
+    # -- plots ------------------------------------------------------------------------------------------------
     def _toggle_whole(self) -> None:
         assert self.plots is not None
         self.plots.whole = bool(self.plots.whole_toggle.value)
         self._draw(self.index, force=True)
+
+    def _default_joints(self) -> str:
+        assert self.plots is not None
+        for k, track in enumerate(self.tracks):
+            if self.plots.angle_joints[k]:
+                return ", ".join(default_joints(track.motion, self.plots.angle_joints[k]))
+        return ""
+
+    def set_joints(self, text: str, client: viser.ClientHandle | None = None) -> list[str]:
+        """Plot the joints named in ``text`` (names or patterns); bad names are reported, the plots kept."""
+        if self.plots is None:
+            return []
+        try:
+            names = choose_joints(text, self.plots.available_joints)
+        except QPReachError as exc:
+            self.report(f"joint plots: {exc}", client)
+            return self.plots.joints
+        if len(names) > MAX_JOINT_PLOTS:
+            self.report(
+                f"joint plots: {len(names)} joints match {text!r}; showing the first {MAX_JOINT_PLOTS}"
+            )
+            names = names[:MAX_JOINT_PLOTS]
+        with self._lock:
+            self.plots.set_joints(names)
+            if self.joint_input.value != ", ".join(names):
+                self._typed = ", ".join(names)
+                self.joint_input.value = self._typed
+            self._draw(self.index, force=True)
+        return names
+
+    def _joints_typed(self, event: viser.GuiEvent) -> None:
+        text = str(self.joint_input.value)
+        if text != self._typed:
+            self.set_joints(text, event.client)
+
+    # -- export -----------------------------------------------------------------------------------------------
+    def _export_name(self, suffix: str) -> Path:
+        stem = self.tracks[self.chosen_track].name.replace(" ", "_").replace("/", "_")
+        return self.save_dir / f"{stem}-{datetime.now().strftime('%Y%m%d-%H%M%S-%f')}{suffix}"
+
+    def _export(self, client: viser.ClientHandle, action: Callable[..., Path]) -> None:
+        if not self._export_lock.acquire(blocking=False):
+            client.add_notification("Busy", "an export is running", color="yellow", auto_close_seconds=5.0)
+            return
+        try:
+            path = action(client)
+        except QPReachError as exc:
+            self.report(f"export: {exc}", client)
+        else:
+            self.export_status.content = f"Wrote `{path}`"
+            client.send_file_download(path.name, path.read_bytes())
+        finally:
+            self._export_lock.release()
+
+    def record(
+        self,
+        client: viser.ClientHandle,
+        path: str | os.PathLike[str] | None = None,
+        whole: bool | None = None,
+        fps: float | None = None,
+        size: tuple[int, int] | None = None,
+    ) -> Path:
+        """Render playback of the current movement (or the whole timeline) in ``client`` to an MP4.
+
+        Defaults come from the Export folder of the page: range, frames per second, size; the speed is the
+        timeline's. The file goes to :attr:`save_dir` unless ``path`` is given. The instant shown before
+        recording is shown again after.
+        """
+        path = check_output(path or self._export_name(".mp4"))
+        whole = str(self.export_range.value) == "whole timeline" if whole is None else whole
+        fps = float(self.export_fps.value) if fps is None else float(fps)
+        size = VIDEO_SIZES[str(self.export_size.value)] if size is None else size
+        self.controls.playback.pause()
+        before = self.index
+        first, last = (0, len(self.timeline) - 1) if whole else self._movement_window()
+        instants = video_instants(self.timeline, first, last, fps, self.controls.playback.speed)
+        self.export_progress.visible = True
+        try:
+            written = record_video(
+                client,
+                self.pose_scene,
+                instants,
+                path,
+                fps,
+                size,
+                progress=lambda done, count: setattr(self.export_progress, "value", 100.0 * done / count),
+            )
+        finally:
+            self.export_progress.visible = False
+            self.show(before)
+            self.controls.paused()
+        self.exports.append(written)
+        return written
+
+    def save_picture(
+        self,
+        client: viser.ClientHandle,
+        path: str | os.PathLike[str] | None = None,
+        size: tuple[int, int] | None = None,
+    ) -> Path:
+        """The scene as ``client`` renders it, beside the plots of the instant shown, as a PNG."""
+        path = check_output(path or self._export_name(".png"))
+        camera = client.camera
+        if size is None:
+            ready = camera.update_timestamp != 0.0 and camera.image_height > 0
+            size = (int(camera.image_height), int(camera.image_width)) if ready else (720, 960)
+        title = " · ".join(
+            f"{t.name}: {t.movements[m].label}" for t, m in zip(self.tracks, self.movements(), strict=True)
+        )
+        title += f" · t = {self.timeline.times[self.index]:.3f} s"
+        written = save_picture(client, self.plots, path, size, title)
+        self.exports.append(written)
+        return written
+
+    def _movement_window(self) -> tuple[int, int]:
+        if self.plots is not None:
+            return self.plots.window_for(self.movements())
+        return 0, len(self.timeline) - 1
 
     # -- life cycle -------------------------------------------------------------------------------------------
     def wait(self) -> None:
@@ -326,6 +690,11 @@ def serve(
     block: bool = True,
     layout: str = "overlaid",
     log: Callable[[str], None] = _stderr,
+    frame: str | None = None,
+    captures: Iterable[str | os.PathLike[str]] = (),
+    capture_options: CaptureOptions | None = None,
+    joints: str | None = None,
+    save_dir: str | os.PathLike[str] = ".",
 ) -> Viewer:
     """Serve a Viser page over motion files (or :class:`~qpreach.motion.Motion` objects) on one timeline.
 
@@ -336,12 +705,39 @@ def serve(
         block: serve until Ctrl-C, then stop the server (``KeyboardInterrupt`` propagates).
         layout: ``"overlaid"`` or ``"side by side"``.
         log: where messages for the user go (default: stderr).
+        frame: the hand frame (or marker) to draw and measure; a motion without it shows its default.
+        captures: capture files (CSV/TSV/TXT, TRC, C3D) shown beside the motions (:mod:`.captured`).
+        capture_options: how the captures are chosen, aligned and placed (default: :class:`CaptureOptions`).
+        joints: joints to plot (names or patterns, comma-separated); default: the most bound-active ones.
+        save_dir: folder of the videos and pictures the page exports.
 
     Raises:
         ViewerError: the server cannot listen on ``host``:``port`` (not a local address, privileged port).
     """
-    tracks, errors = load_tracks(sources)
-    viewer = Viewer(tracks, errors, host=host, port=port, layout=layout, log=log)
+    tracks, errors = load_tracks(sources, frame=frame)
+    reference = next((t for t in tracks if t.robot is not None), None)
+    notes: list[str] = []
+    for capture in captures:
+        try:
+            loaded = load_capture_track(capture, capture_options or CaptureOptions(), reference)
+        except QPReachError as exc:
+            errors.append(one_line(f"{capture}: {exc}"))
+            continue
+        tracks.append(loaded.track)
+        notes.extend(f"{capture}: {note}" for note in loaded.notes)
+        errors.extend(one_line(f"{capture}: {problem}") for problem in loaded.problems)
+    number_repeated_names(tracks)
+    viewer = Viewer(
+        tracks,
+        errors,
+        host=host,
+        port=port,
+        layout=layout,
+        log=log,
+        joints=joints,
+        save_dir=save_dir,
+        notes=notes,
+    )
     if block:
         try:
             viewer.wait()

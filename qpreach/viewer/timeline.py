@@ -21,6 +21,8 @@ if TYPE_CHECKING:
 
 #: Instants closer than this (s) are the same instant of the shared timeline.
 TIME_RESOLUTION = 1e-9
+#: Longest time (s) between the slider's own step on an arrow key and the same key's shortcut.
+KEY_ECHO = 0.3
 
 
 class SharedTimeline:
@@ -89,6 +91,9 @@ class Playback:
         self._period = 1.0 / rate
         self._playing = threading.Event()
         self._stopped = threading.Event()
+        #: set while the thread is parked (paused, or not started): nothing moves the timeline
+        self.idle = threading.Event()
+        self.idle.set()
         self._clock = float(timeline.times[0])
         self._shown = -1
         self._thread: threading.Thread | None = None
@@ -99,6 +104,7 @@ class Playback:
 
     def play(self) -> None:
         """Start playing from the index shown; from the start if it is the last one."""
+        self.idle.clear()
         index = self._current()
         if index >= len(self.timeline) - 1:
             index = 0
@@ -152,6 +158,7 @@ class Playback:
         last = time.monotonic()
         while not self._stopped.is_set():
             if not self._playing.is_set():
+                self.idle.set()
                 self._playing.wait()
                 last = time.monotonic()
                 continue
@@ -169,7 +176,9 @@ class TimelineControls:
     """The timeline folder of the page: sample slider, time readout, play/pause, ±1 frame, speed, loop.
 
     Moving the slider (in the page or by assigning :attr:`slider` ``.value``) calls ``show(index, False)``;
-    pausing calls ``show(index, True)`` (a full redraw of what playback may have skipped).
+    pausing calls ``show(index, True)`` (a full redraw of what playback may have skipped). The readout sits
+    below the slider, where the slider's tooltip does not cover it. :attr:`folder` is the folder, for more
+    content.
     """
 
     def __init__(
@@ -179,24 +188,30 @@ class TimelineControls:
         self._show = show
         gui = server.gui
         last = len(timeline) - 1
-        with gui.add_folder("Timeline"):
-            self.readout = gui.add_markdown(self.describe(0))
+        with gui.add_folder("Timeline") as self.folder:
             self.slider = gui.add_slider(
                 "Sample", min=0, max=max(last, 1), step=1, initial_value=0, disabled=last == 0
             )
+            self.readout = gui.add_markdown(self.describe(0))
             self.play_button = gui.add_button("Play", hint="play / pause")
             self.step_buttons = gui.add_button_group("Step", ("−1 frame", "+1 frame"))
             self.speed = gui.add_slider("Speed (×)", min=0.05, max=4.0, step=0.05, initial_value=1.0)
             self.loop = gui.add_checkbox("Loop", initial_value=True)
         self.playback = Playback(
-            timeline, current=lambda: int(self.slider.value), seek=self.seek, on_end=self._paused
+            timeline, current=lambda: int(self.slider.value), seek=self.seek, on_end=self.paused
         )
 
+        self._shown = 0
+        self._page_step = (-1.0, 0)  # (time, delta) of the last one-frame move of the slider in the page
+
         @self.slider.on_update
-        def _(_: object) -> None:
+        def _(event: viser.GuiEvent) -> None:
             index = min(int(self.slider.value), last)
-            self.readout.content = self.describe(index)
+            if event.client is not None and abs(index - self._shown) == 1:
+                self._page_step = (time.monotonic(), index - self._shown)
+            self._shown = index
             show(index, False)
+            self.readout.content = self.describe(index)  # after the scene: the readout says it is drawn
 
         @self.play_button.on_click
         def _(_: object) -> None:
@@ -204,8 +219,7 @@ class TimelineControls:
 
         @self.step_buttons.on_click
         def _(event: viser.GuiEvent) -> None:
-            self.playback.step(+1 if event.target.value.startswith("+") else -1)
-            self._paused()
+            self.step(+1 if event.target.value.startswith("+") else -1)
 
         @self.speed.on_update
         def _(_: object) -> None:
@@ -228,12 +242,27 @@ class TimelineControls:
         """Play if paused, pause if playing."""
         if self.playback.playing:
             self.playback.pause()
-            self._paused()
+            self.paused()
         else:
             self.playback.play()
             self.play_button.label = "Pause"
 
-    def _paused(self) -> None:
+    def step(self, delta: int) -> None:
+        """Pause and move ``delta`` instants."""
+        self.playback.step(delta)
+        self.paused()
+
+    def key_step(self, delta: int) -> None:
+        """:meth:`step` for the ← and → keys, unless the key already moved the slider (it has the focus and
+        steps itself on the same key press: a one-frame move of the slider in the page just before)."""
+        moment, moved = self._page_step
+        if moved == delta and time.monotonic() - moment < KEY_ECHO:
+            self._page_step = (-1.0, 0)
+            return
+        self.step(delta)
+
+    def paused(self) -> None:
+        """The button says Play again and the instant shown is drawn in full."""
         self.play_button.label = "Play"
         self._show(min(int(self.slider.value), len(self.timeline) - 1), True)
 

@@ -1,11 +1,13 @@
 """What the viewer shows of one motion: its hand trajectory, movements and their metrics, read once.
 
-A :class:`Track` is a :class:`~qpreach.motion.Motion` prepared for display: the hand frame (the first frame
-task of the IK that produced it, else the robot's end effector, else the first captured marker), its
-positions (m, world) and orientations at every sample, its hand speed (m/s) and angular speed (rad/s), and
-one :class:`MovementView` per movement with the linearity index and ``dr_max`` of
-:mod:`qpreach.metrics`. :func:`load_tracks` reads files or takes motions and collects, instead of raising,
-the reason each unreadable one was left out, so that the viewer can report it and keep serving.
+A :class:`Track` is a :class:`~qpreach.motion.Motion` prepared for display: the hand frame (the one asked
+for, else the first frame task of the IK that produced it, else the robot's end effector, else the first
+captured marker), its positions (m, world) at every sample, its orientations when the task drives them (a
+position-only task has no orientation to measure: no ``dr_max``, no rotation boxes, no angular speed), its
+hand speed (m/s) and angular speed (rad/s), and one :class:`MovementView` per movement with the linearity
+index and ``dr_max`` of :mod:`qpreach.metrics`. :func:`load_tracks` reads files or takes motions and
+collects, instead of raising, the reason each unreadable one was left out, so that the viewer can report it
+and keep serving.
 """
 
 from __future__ import annotations
@@ -19,13 +21,21 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import MotionFileError, QPReachError
+from ..exceptions import MotionFileError, QPReachError, UnknownFrameError
 from ..metrics import linearity_index, max_geodesic_distance, speed_profile
 from ..motion import Motion
 from ..robot import Robot
 
 #: Motions may be given as files (``.npz`` written by :meth:`Motion.save`) or as loaded motions.
 Source = str | os.PathLike[str] | Motion
+#: Extensions of the capture formats :mod:`qpreach.capture` reads: shown with ``--capture``, not as motions.
+CAPTURE_EXTENSIONS = {
+    ".csv": "CSV table",
+    ".tsv": "TSV table",
+    ".txt": "text table",
+    ".trc": "TRC marker file",
+    ".c3d": "C3D file",
+}
 
 
 @dataclass
@@ -54,6 +64,7 @@ class MovementView:
     final_position_error: float | None = None
     final_orientation_error: float | None = None
     reached: bool = True
+    approach: bool = False
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -77,9 +88,10 @@ class Track:
         motion: the motion itself.
         robot: its robot, ``None`` for captured markers without a model.
         frame: the hand frame (or marker) whose path is drawn and measured.
-        has_orientation: whether the hand's orientation is known (a robot frame, not a marker).
+        has_orientation: whether the hand's orientation is measured: a robot frame whose task has
+            orientation rows (or a motion that records no task); not a marker, not a position-only task.
         positions: ``(T, 3)`` hand positions (m, world).
-        rotations: ``(T, 3, 3)`` hand orientations (world), ``None`` for markers.
+        rotations: ``(T, 3, 3)`` hand orientations (world), ``None`` when not measured.
         speed: ``(T,)`` hand speed (m/s), central differences.
         angular_speed: ``(T,)`` norm of the hand's angular velocity (rad/s), ``None`` for markers.
         movements: one view per movement (the whole motion when the file records none).
@@ -98,6 +110,11 @@ class Track:
     angular_speed: np.ndarray | None
     movements: list[MovementView]
     threshold: float | None
+    captured: bool = False
+    notes: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._starts = np.array([m.start for m in self.movements])
 
     @property
     def t(self) -> np.ndarray:
@@ -106,15 +123,18 @@ class Track:
 
     def movement_index(self, sample: int) -> int:
         """Index in :attr:`movements` of the movement shown at ``sample``: the last one started by then."""
-        starts = np.array([m.start for m in self.movements])
-        return max(int(np.searchsorted(starts, sample, side="right")) - 1, 0)
+        return max(int(np.searchsorted(self._starts, sample, side="right")) - 1, 0)
 
 
-def load_tracks(sources: Source | Iterable[Source]) -> tuple[list[Track], list[str]]:
+def load_tracks(
+    sources: Source | Iterable[Source], frame: str | None = None
+) -> tuple[list[Track], list[str]]:
     """Tracks of the readable ``sources`` and one message per source that could not be read or measured.
 
     A message names the file and the reason (:class:`~qpreach.exceptions.MotionFileError` for a missing or
-    corrupt file, a robot that cannot be rebuilt, ...); nothing is raised for a bad source.
+    corrupt file, a capture file given as a motion, a robot that cannot be rebuilt, ...); nothing is raised
+    for a bad source. ``frame`` names the hand frame (or marker) to draw; a motion that has no such frame
+    shows its default one, with a message.
     """
     if isinstance(sources, str | os.PathLike | Motion):
         sources = [sources]
@@ -123,19 +143,37 @@ def load_tracks(sources: Source | Iterable[Source]) -> tuple[list[Track], list[s
     for k, source in enumerate(sources):
         label = f"<motion {k}>" if isinstance(source, Motion) else os.fspath(source)
         try:
-            motion = source if isinstance(source, Motion) else Motion.load(source)
+            motion = source if isinstance(source, Motion) else _load_motion(Path(label))
             name = Path(label).stem if not isinstance(source, Motion) else _motion_name(motion, k)
-            tracks.append(make_track(motion, name=name, source=label))
+            track = make_track(motion, name=name, source=label, frame=frame)
+            tracks.append(track)
+            errors.extend(one_line(f"{label}: {note}") for note in track.notes)
         except QPReachError as exc:
             errors.append(one_line(f"{label}: {exc}"))
         except (OSError, ValueError, RuntimeError, KeyError, TypeError) as exc:  # inconsistent contents
             errors.append(one_line(f"{label}: cannot be shown ({type(exc).__name__}: {exc})"))
+    number_repeated_names(tracks)
+    return tracks, errors
+
+
+def number_repeated_names(tracks: list[Track]) -> None:
+    """Rename repeated track names ``name (2)``, ``name (3)``, ...: the page tells tracks apart by name."""
     seen: dict[str, int] = {}
-    for track in tracks:  # the page tells tracks apart by name: number repeated ones
+    for track in tracks:
         seen[track.name] = seen.get(track.name, 0) + 1
         if seen[track.name] > 1:
             track.name = f"{track.name} ({seen[track.name]})"
-    return tracks, errors
+
+
+def _load_motion(path: Path) -> Motion:
+    """:meth:`Motion.load`, after telling a capture file (read with ``--capture``) from a motion file."""
+    kind = CAPTURE_EXTENSIONS.get(path.suffix.lower())
+    if kind is not None:
+        raise MotionFileError(
+            f"is a {kind}, not a qpreach motion: the viewer reads motion files (.npz written by qpreach) and "
+            f"shows captured markers beside them with --capture {path}"
+        )
+    return Motion.load(path)
 
 
 def one_line(message: str) -> str:
@@ -148,12 +186,25 @@ def _motion_name(motion: Motion, k: int) -> str:
     return Path(file).stem if file else f"motion {k}"
 
 
-def make_track(motion: Motion, name: str, source: str = "") -> Track:
-    """Prepare ``motion`` for display (hand frame, trajectories, movements and metrics)."""
+def make_track(motion: Motion, name: str, source: str = "", frame: str | None = None) -> Track:
+    """Prepare ``motion`` for display (hand frame, trajectories, movements and metrics).
+
+    ``frame`` (a frame of the robot, or a marker) overrides the default hand frame; if the motion has no such
+    frame, the default is shown and :attr:`Track.notes` says why.
+    """
     if motion.t.size < 2:
         raise _error(source or name, f"has {motion.t.size} sample(s); the viewer needs at least 2")
     robot = motion.load_robot() if motion.robot is not None else None
-    frame, has_orientation = _hand_frame(motion, robot)
+    notes = []
+    if (
+        frame is not None
+        and frame not in motion.markers
+        and (robot is None or not robot.model.existFrame(frame))
+    ):
+        choices = list(motion.markers) + ([] if robot is None else robot.frames)
+        notes.append(f"{UnknownFrameError(frame, choices)}; showing the default frame")
+        frame = None
+    frame, has_orientation = _hand_frame(motion, robot, frame)
     positions = np.asarray(motion.positions(frame), dtype=float)
     rotations = np.asarray(motion.rotations(frame), dtype=float) if has_orientation else None
     threshold = motion.meta.get("ik", {}).get("filter", {}).get("threshold")
@@ -170,6 +221,8 @@ def make_track(motion: Motion, name: str, source: str = "") -> Track:
         angular_speed=None if rotations is None else angular_speed(motion.t, rotations),
         movements=_movements(motion, frame, positions, rotations),
         threshold=None if threshold is None else float(threshold),
+        captured=robot is None,
+        notes=notes,
     )
 
 
@@ -177,18 +230,39 @@ def _error(source: str, message: str) -> MotionFileError:
     return MotionFileError(f"{source} {message}")
 
 
-def _hand_frame(motion: Motion, robot: Robot | None) -> tuple[str, bool]:
-    """The frame to draw: first frame task of the IK, else a target frame, else the end effector / marker."""
-    if robot is None:
+def _hand_frame(motion: Motion, robot: Robot | None, frame: str | None = None) -> tuple[str, bool]:
+    """The frame to draw and whether its orientation is measured.
+
+    The frame asked for, else the first frame task of the IK, else a target frame, else the end effector;
+    for captured data the asked marker, else the first one named like a hand, else the first.
+    """
+    if robot is None or (frame is not None and frame in motion.markers):
         if not motion.markers:
             raise _error(str(motion.meta.get("file", "motion")), "has neither a robot nor markers")
-        names = list(motion.markers)
-        hands = [n for n in names if "hand" in n.lower() or "wrist" in n.lower()]
-        return (hands or names)[0], False
+        return (frame if frame is not None else hand_marker(list(motion.markers))), False
     tasks = [t for t in motion.meta.get("ik", {}).get("tasks", []) if t.get("type") == "frame"]
-    candidates = [t["frame"] for t in tasks] + list(motion.targets) + [robot.end_effector]
-    frame = next((f for f in candidates if f and robot.model.existFrame(f)), robot.frames[-1])
-    return frame, True
+    candidates = [frame] + [t["frame"] for t in tasks] + list(motion.targets) + [robot.end_effector]
+    chosen = next((f for f in candidates if f and robot.model.existFrame(f)), robot.frames[-1])
+    return chosen, task_orientation(motion, chosen)
+
+
+def hand_marker(names: list[str]) -> str:
+    """The first of ``names`` that names a hand (hand, wrist, index, finger), else the first."""
+    hands = [n for n in names if any(word in n.lower() for word in ("hand", "wrist", "index", "finger"))]
+    return (hands or names)[0]
+
+
+def task_orientation(motion: Motion, frame: str) -> bool:
+    """Whether ``frame``'s orientation is a task quantity of ``motion``: a frame task on it with orientation
+    rows (a non-zero orientation cost), or no frame task on it recorded at all (nothing says it is not)."""
+    tasks = [
+        t
+        for t in motion.meta.get("ik", {}).get("tasks", [])
+        if t.get("type") == "frame" and t.get("frame") == frame
+    ]
+    if not tasks:
+        return True
+    return any(np.max(np.atleast_1d(t.get("orientation_cost", 0.0))) > 0.0 for t in tasks)
 
 
 def angular_speed(times: np.ndarray, rotations: np.ndarray) -> np.ndarray:
@@ -244,6 +318,7 @@ def _movements(
             view.final_position_error = record.final_position_error
             view.final_orientation_error = record.final_orientation_error
             view.reached = record.reached
+            view.approach = record.approach
         _measure(
             view, positions[start : stop + 1], None if rotations is None else rotations[start : stop + 1]
         )
