@@ -1,4 +1,4 @@
-"""The ``qpreach`` command line: reproduce, view, bench, analyze, robots, export-osim, study.
+"""The ``qpreach`` command line: reproduce, view, interact, bench, analyze, robots, export-osim, study.
 
 Each sub-command lives in a module of ``qpreach.apps`` exposing ``configure(parser)`` and ``run(args) -> int``.
 Bad input (any :class:`qpreach.QPReachError`) prints one line on stderr and exits with status 2.
@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "run the paper's experiments, print the table, write results and figures",
     ),
     "view": ("view", "open the Viser web viewer on result files"),
+    "interact": ("interact", "a live reach session: drag the target, the human reaches it in real time"),
     "bench": ("bench", "time one IK step against mink and pink, per QP backend"),
     "analyze": ("analyze", "metrics of every movement of a captured or simulated motion"),
     "robots": ("robots", "load and step every example-robot-data URDF (or the given ones): the robot table"),

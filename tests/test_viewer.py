@@ -632,7 +632,9 @@ def test_page_shows_scene_controls_plots_and_errors(page_and_viewer):
         "Movement", "◀ previous", "next ▶", "¾", "Front", "Side", "Top", "Follow the hand", "Joints",
     ):  # fmt: skip
         assert page.get_by_text(text, exact=True).first.is_visible(), text
-    assert page.get_by_text("One timeline for every browser on this viewer (1 connected)").first.is_visible()
+    page.get_by_text("One timeline for every browser on this viewer (1 connected)").first.wait_for(
+        state="visible"
+    )
     assert page.get_by_text("Page Up", exact=True).first.is_visible()  # the keys are listed
     assert page.get_by_role("slider").count() == 2  # sample and speed
     assert len(viewer.plots.joint_plots) == 3  # default: the three joints most often on a bound
@@ -840,7 +842,7 @@ def test_joint_plots_follow_the_names_typed_and_report_unknown_ones(page_and_vie
     np.testing.assert_allclose(series[5][keep], np.degrees(float(limit.get("upper"))))
     box.fill("right_elbow_flexion, no_such_joint")
     box.press("Enter")
-    assert page.get_by_text("unknown joint 'no_such_joint'").first.is_visible(timeout=10_000)
+    page.get_by_text("unknown joint 'no_such_joint'").first.wait_for(state="visible", timeout=10_000)
     assert any("unknown joint 'no_such_joint'" in m for m in viewer.messages)  # and on stderr
     assert viewer.plots.joints == ["right_elbow_flexion"] and "viser" in page_of(viewer.url).lower()
 

@@ -14,9 +14,9 @@ analysis preset of a known data set when its columns match one) becomes a marker
   the first movement under study of the first simulated motion, ``"start"`` starts it with that motion;
 - placed in the model's world by ``register``, pairs ``(marker, frame)``: with one or two pairs a translation
   (the mean offset from the markers to the frames), with three or more the rigid transform of least squares
-  (Kabsch, :meth:`scipy.spatial.transform.Rotation.align_vectors`), fitted at the capture's first sample where
-  those markers are all seen, against the frames at the same instant of the simulation; without ``register``
-  the capture stays in its own frame.
+  (Kabsch, :meth:`scipy.spatial.transform.Rotation.align_vectors`), fitted on the markers as recorded at the
+  capture's first sample where they are all seen, against the frames at the same instant of the simulation;
+  without ``register`` the capture stays in its own frame.
 """
 
 from __future__ import annotations
@@ -108,8 +108,8 @@ def load_capture_track(
     settings = AnalysisSettings(**{**preset["analysis"], "marker": hand})
     trial = analyze_capture(part, settings).trials[0]
     times = trial.times
-    drawn = {name: _on(times, part.times, values) for name, values in part.markers.items()}
-    drawn[hand] = trial.positions
+    recorded = {name: _on(times, part.times, values) for name, values in part.markers.items()}
+    drawn = {**recorded, hand: trial.positions}
     accepted = [m for m in trial.movements if m.accepted]
     for m in trial.movements:
         if not m.accepted:
@@ -123,7 +123,7 @@ def load_capture_track(
                 raise InvalidParameterError(
                     "registration needs a simulated motion to register the capture to"
                 )
-            rotation, offset = _register(drawn, times + shift, reference, options.register)
+            rotation, offset = _register(recorded, times + shift, reference, options.register)
         except QPReachError as exc:
             problems.append(f"cannot register the capture ({exc}); it is shown in its own frame")
         else:

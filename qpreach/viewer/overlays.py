@@ -82,6 +82,7 @@ class TrackOverlays:
                 colors=color,
                 point_size=2 * MARKER_RADIUS,
                 point_shape="circle",
+                precision="float32",  # float16 would round a marker at 1 m by half a millimetre
             )
         self.chord = scene.add_line_segments(
             f"{base}/chord", np.zeros((1, 2, 3), np.float32), colors=CHORD_COLOR, thickness=0.003

@@ -1,0 +1,171 @@
+"""The live reach session (``qpreach interact``): a released target becomes the reach ``track`` would make, in
+real time; the panel switches the step; Save writes a motion ``qpreach view`` reads; bad input on the command
+line; and the gizmo dragged with the mouse in chromium."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from browser.chromium import browser_page, dismiss_notifications, wait_for_scene
+from browser.pages import browser_test, in_view, labelled_input, only_client, page_of, wait_until
+
+import qpreach as qr
+from qpreach.motion import Motion
+from qpreach.tracking import reach, track
+from qpreach.viewer.session import ReachSession, build_ik
+from qpreach.viewer.tracks import load_tracks
+
+
+@pytest.fixture
+def session(tmp_path):
+    messages: list[str] = []
+    live = ReachSession(port=0, save_dir=tmp_path, log=messages.append)
+    live.messages = messages
+    try:
+        yield live
+    finally:
+        live.stop()
+
+
+def reach_and_wait(live: ReachSession, goal: pin.SE3) -> qr.Movement:
+    count = len(live.recording.movements)
+    live.reach_to(goal)
+    assert wait_until(lambda: len(live.recording.movements) > count and live.idle.is_set(), timeout=30)
+    return live.recording.movements[-1]
+
+
+def test_a_released_target_is_the_reach_track_makes(session):
+    start = session.hand_pose()
+    goal = pin.SE3(
+        pin.utils.rotate("z", 0.4) @ start.rotation, start.translation + np.array([0.12, 0.06, 0.1])
+    )
+    done = reach_and_wait(session, goal)
+    assert done.reached and done.final_position_error < 1e-3 and done.final_orientation_error < 1e-2
+    # independent: the offline tracker, same step, same reference and duration, same gains and settling
+    ik = build_ik(session.robot, session.tuning, session.settings.rate, session.frame, task="pose")
+    offline = track(
+        ik,
+        session.robot.q_rest,
+        [reach("reach 1", goal, session.recording.reaches[0]["duration"])],
+        rate=session.settings.rate,
+        settle=session.settings.settle,
+        feedback_gain=session.tuning.feedback_gain,
+    )
+    live = np.array(session.recording.q[: done.settle + 1])
+    assert live.shape == offline.q.shape
+    np.testing.assert_allclose(live, offline.q, atol=1e-12)
+    np.testing.assert_allclose(
+        np.array(session.recording.sigma)[: done.settle, :6], offline.sigma, atol=1e-12
+    )
+
+
+def test_the_panel_switches_rebuild_the_step_and_are_recorded(session, tmp_path):
+    start = session.hand_pose()
+    session.set_options(filtered=False, metric="identity", task="position")
+    assert session.ik.filter.enabled is False and session.ik.metric == "identity" and session.ik.dim == 3
+    assert session.gizmo.disable_rotations
+    done = reach_and_wait(session, pin.SE3(np.eye(3), start.translation + np.array([0.1, 0.0, 0.12])))
+    assert done.reached and done.final_orientation_error is None  # a position task has no orientation error
+    session.set_options(filtered=True, metric="inertia", task="pose")
+    reach_and_wait(session, pin.SE3(start.rotation, start.translation + np.array([0.05, 0.05, 0.05])))
+    first, second = session.recording.reaches
+    assert (first["filtered"], first["metric"], first["task"]) == (False, "identity", "position")
+    assert first["ik"]["metric"] == "identity" and second["ik"]["metric"] == "inertia"
+    path = session.save(tmp_path / "session.npz")
+    motion = Motion.load(path)
+    assert [m.label for m in motion.movements] == ["reach 1", "reach 2"]
+    assert motion.sigma.shape == (motion.t.size - 1, 6)
+    assert np.isnan(motion.sigma[: first_steps(motion), 3:]).all()  # position rows only, padded
+    (shown,), errors = load_tracks(path)  # qpreach view reads it
+    assert errors == [] and [m.label for m in shown.movements] == ["reach 1", "reach 2"]
+    with pytest.raises(qr.UnknownNameError, match="metric"):
+        session.set_options(metric="euclid")
+
+
+def first_steps(motion: Motion) -> int:
+    return motion.movements[0].settle
+
+
+def test_nothing_to_save_is_a_clear_error(session, tmp_path):
+    with pytest.raises(qr.ViewerError, match="nothing to save yet"):
+        session.save(tmp_path / "empty.npz")
+    with pytest.raises(qr.ViewerError, match="no such folder"):
+        session.save(tmp_path / "missing" / "x.npz")
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["--robot", "no_such_robot"], "unknown robot 'no_such_robot'"),
+        (["--frame", "no_such_frame"], "unknown frame 'no_such_frame'"),
+        (["--tuning", "/no/such/tuning.toml"], "task file not found: /no/such/tuning.toml"),
+        (["--save-dir", "/no/such/folder"], "cannot write into /no/such/folder: no such folder"),
+        (["--host", "203.0.113.9"], "cannot listen on 203.0.113.9"),
+    ],
+)
+def test_command_line_bad_input_is_one_line_and_status_2(arguments, message):
+    result = subprocess.run(
+        [sys.executable, "-m", "qpreach.cli", "interact", "--port", "0", *arguments],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("qpreach interact: error: ") and message in last
+
+
+@browser_test
+def test_drag_the_gizmo_the_hand_arrives_and_save_writes_a_motion(session, tmp_path):
+    session.server.scene.configure_default_lights(cast_shadow=False)  # software WebGL: faster without
+    with browser_page(1280, 800) as page:
+        page.goto(session.url)
+        wait_for_scene(page, session)
+        dismiss_notifications(page)
+        client = only_client(session.server)
+        assert wait_until(lambda: in_view(client.camera, [session.hand_pose().translation]).max() < 0.9)
+        canvas = page.evaluate(
+            """() => { const c = [...document.querySelectorAll('canvas')]
+                .reduce((a, b) => (a.width * a.height >= b.width * b.height ? a : b)).getBoundingClientRect();
+                return [c.x, c.y, c.width, c.height]; }"""
+        )
+
+        def pixels(points) -> np.ndarray:
+            uv = in_view(client.camera, np.atleast_2d(points))
+            return np.stack(
+                [canvas[0] + (uv[:, 0] + 1) / 2 * canvas[2], canvas[1] + (uv[:, 1] + 1) / 2 * canvas[3]],
+                axis=1,
+            )
+
+        centre = np.asarray(session.gizmo.position, dtype=float)
+        w, x, y, z = (float(v) for v in session.gizmo.wxyz)
+        axis = pin.Quaternion(w, x, y, z).normalized().matrix()[:, 0]  # the gizmo's red arrow
+        grab, release = pixels([centre + 0.135 * axis, centre + 0.27 * axis])
+        page.mouse.move(*grab)
+        page.mouse.down()
+        for f in np.linspace(0.0, 1.0, 12):  # a drag along the arrow, as a hand would do it
+            page.mouse.move(*(grab + f * (release - grab)))
+        page.mouse.up()
+        assert wait_until(lambda: len(session.recording.movements) == 1 and session.idle.is_set(), timeout=30)
+        target = np.asarray(session.gizmo.position, dtype=float)
+        assert np.linalg.norm(target - centre) > 0.05  # the mouse moved the target
+        assert np.linalg.norm(session.hand_pose().translation - target) < 1e-3  # and the hand is there
+        page.get_by_text("reach 1 ended", exact=False).first.wait_for(state="visible", timeout=10_000)
+
+        labelled_input(page, "File").fill("dragged.npz")
+        labelled_input(page, "File").press("Enter")
+        assert wait_until(lambda: session.file_input.value == "dragged.npz")
+        page.get_by_role("button", name="Save the reaches (motion file)").click()
+        assert wait_until(lambda: (tmp_path / "dragged.npz").exists(), timeout=30)
+        motion = Motion.load(tmp_path / "dragged.npz")
+        assert len(motion.movements) == 1 and motion.movements[0].final_position_error < 1e-3
+        np.testing.assert_allclose(motion.targets["right_hand"][-1][:3, 3], target, atol=1e-9)
+
+        page.get_by_text("σ filter", exact=False).first.click()  # the panel's switches, from the page
+        assert wait_until(lambda: session.options["filtered"] is False)
+        assert session.ik.filter.enabled is False
+        assert session.messages == [] and "viser" in page_of(session.url).lower()
