@@ -46,7 +46,7 @@ def test_a_released_target_is_the_reach_track_makes(session):
     done = reach_and_wait(session, goal)
     assert done.reached and done.final_position_error < 1e-3 and done.final_orientation_error < 1e-2
     # independent: the offline tracker, same step, same reference and duration, same gains and settling
-    ik = build_ik(session.robot, session.tuning, session.settings.rate, session.frame, task="pose")
+    ik = build_ik(session.robot, session.tuning, session.frame, task="pose")
     offline = track(
         ik,
         session.robot.q_rest,

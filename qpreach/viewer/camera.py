@@ -103,3 +103,43 @@ def follow(camera: viser.CameraHandle, point: np.ndarray) -> None:
     target = np.asarray(point, dtype=float)
     camera.position = tuple(float(v) for v in target + offset)
     camera.look_at = tuple(float(v) for v in target)
+
+
+class Framing:
+    """Moves browsers' cameras to poses, and again until each browser reports it got there.
+
+    A browser that has just connected may still apply its initial camera after a pose was sent to it (the
+    two race); every camera report from it re-sends the pose it has not reached yet, at most
+    :attr:`attempts` times, and never once it reached it (from then on the user's orbiting is left alone).
+    """
+
+    def __init__(self, attempts: int = 20, tolerance: float = 1e-3) -> None:
+        self.attempts = attempts
+        self.tolerance = tolerance
+        self._pending: dict[int, tuple[CameraPose, int]] = {}
+
+    def request(self, client: viser.ClientHandle, pose: CameraPose) -> None:
+        """Send ``pose`` to ``client`` now, and again on its camera reports until it is there."""
+        self._pending[client.client_id] = (pose, 0)
+        with client.atomic():
+            apply_pose(client.camera, pose)
+
+    def reported(self, client: viser.ClientHandle) -> None:
+        """``client`` reported its camera (call from its ``camera.on_update``)."""
+        pending = self._pending.get(client.client_id)
+        if pending is None:
+            return
+        pose, tries = pending
+        camera = client.camera
+        arrived = np.allclose(camera.position, pose.position, atol=self.tolerance) and np.allclose(
+            camera.look_at, pose.look_at, atol=self.tolerance
+        )
+        if arrived or tries >= self.attempts:
+            del self._pending[client.client_id]
+            return
+        self._pending[client.client_id] = (pose, tries + 1)
+        with client.atomic():  # the camera's state is the browser's report: its setters send the difference
+            apply_pose(camera, pose)
+
+    def forget(self, client: viser.ClientHandle) -> None:
+        self._pending.pop(client.client_id, None)

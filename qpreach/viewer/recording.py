@@ -128,11 +128,11 @@ def save_picture(
     title: str = "",
 ) -> Path:
     """The browser's render of the scene beside the plots of the instant shown, as the PNG ``path``."""
-    from ..plots import pyplot
+    from .. import plots as figures
 
     target = check_output(path)
     scene = _render(client, *size)
-    plt = pyplot()
+    plt = figures._pyplot()  # the figures' matplotlib on its file backend, as qpreach.study's figures use it
     charts = [] if plots is None else plots.all_plots
     rows = max(len(charts), 1)
     height_in = max(size[0] / 100.0, 2.2 * rows)

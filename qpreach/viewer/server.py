@@ -24,7 +24,7 @@ import numpy as np
 
 from ..exceptions import QPReachError, ViewerError
 from .boxes import RotationBoxes
-from .camera import PRESETS, apply_pose, follow, frame_box, preset_direction
+from .camera import PRESETS, Framing, apply_pose, follow, frame_box, preset_direction
 from .captured import CaptureOptions, load_capture_track
 from .joints import choose_joints, default_joints
 from .keyboard import add_keys, keys_markdown
@@ -143,6 +143,7 @@ class Viewer:
         self._export_lock = threading.Lock()
         self._last_plot = 0.0
         self._following: set[int] = set()
+        self._framing = Framing()
         self._typed = ""
         self._presets: dict[int, str] = {}
         self.index = 0
@@ -307,8 +308,12 @@ class Viewer:
     def _build_overlay_controls(self) -> None:
         gui = self.server.gui
         with gui.add_folder("Overlays"):
-            self.overlay_toggles = {
-                name: gui.add_checkbox(name.capitalize(), initial_value=True) for name in OVERLAYS
+            rotations = any(t.rotations is not None for t in self.tracks)
+            self.overlay_toggles = {  # no box toggle when no task drives the orientation
+                name: gui.add_checkbox(
+                    name.capitalize(), initial_value=True, visible=name != "rotation boxes" or rotations
+                )
+                for name in OVERLAYS
             }
             names = [t.name for t in self.tracks]
             self.track_choice = gui.add_dropdown(
@@ -358,10 +363,14 @@ class Viewer:
         def _(camera: viser.CameraHandle) -> None:
             # the first report of a browser's camera gives its canvas shape: frame the scene for it, once
             if client.client_id not in self._presets:
-                self.set_camera(client, "three-quarter")
+                if camera.image_width > 0 and camera.image_height > 0:
+                    self.set_camera(client, "three-quarter")
+            else:
+                self._framing.reported(client)
 
     def _client_left(self, client: viser.ClientHandle) -> None:
         self._following.discard(client.client_id)
+        self._framing.forget(client)
         self._presets.pop(client.client_id, None)
         self.sharing.content = self._sharing_text(len(self.server.get_clients()))
 
@@ -521,12 +530,11 @@ class Viewer:
         direction = preset_direction(preset)
         self._presets[client.client_id] = preset
         camera = client.camera
-        ready = camera.update_timestamp != 0.0  # the browser has told its canvas size
+        ready = camera.update_timestamp != 0.0 and camera.image_height > 0  # the browser told its canvas size
         fov = float(camera.fov) if ready and camera.fov > 0 else np.radians(75)
         aspect = float(camera.aspect) if ready and camera.aspect > 0 else 1.0
         lower, upper = self.scene_box()
-        with client.atomic():
-            apply_pose(camera, frame_box(lower, upper, direction, fov, aspect))
+        self._framing.request(client, frame_box(lower, upper, direction, fov, aspect))
         if client.client_id in self._following:
             self._follow(client)
 

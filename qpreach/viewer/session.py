@@ -44,7 +44,7 @@ from ..reference import PoseReference, pose_distance, reach_duration
 from ..robot import Robot, load_robot
 from ..tasks import FrameTask, PostureTask
 from ..tracking import SETTLED, clik_target
-from .camera import apply_pose, frame_box, preset_direction
+from .camera import Framing, apply_pose, frame_box, preset_direction
 from .overlays import path_segments
 from .plots import SHADES, line, shade, value_range, with_margins
 from .recording import check_output
@@ -100,7 +100,6 @@ def load_settings(path: str | os.PathLike[str] | None = None) -> SessionSettings
 def build_ik(
     robot: Robot,
     tuning: Tuning,
-    rate: float,
     frame: str,
     task: str = "pose",
     filtered: bool = True,
@@ -114,7 +113,7 @@ def build_ik(
         hand = FrameTask(frame, position_cost=1.0)
     else:
         hand = FrameTask(frame, position_cost=1.0, length_scale=tuning.length_scale)
-    posture = PostureTask(robot.q_rest, gain=tuning.posture_gains(robot, rate), cost=tuning.posture_cost)
+    posture = PostureTask(robot.q_rest, gain=tuning.posture_gains(robot), cost=tuning.posture_cost)
     return IK(
         robot,
         [hand],
@@ -228,6 +227,7 @@ class ReachSession:
         #: set while no reach runs (the hand is at rest)
         self.idle = threading.Event()
         self.idle.set()
+        self.framing = Framing()
         self.server = open_server(host, port, self._log, "interact")
         self.port = int(self.server.get_port())
         try:
@@ -247,7 +247,6 @@ class ReachSession:
         return build_ik(
             self.robot,
             self.tuning,
-            self.settings.rate,
             self.frame,
             task=str(self.options["task"]),
             filtered=bool(self.options["filtered"]),
@@ -485,14 +484,16 @@ class ReachSession:
         return frame_box(*self.box, preset_direction("three-quarter"), fov, aspect)
 
     def _greet(self, client: viser.ClientHandle) -> None:
-        framed = {"done": False}
+        asked = {"done": False}
 
         @client.camera.on_update
         def _(camera: viser.CameraHandle) -> None:
-            if not framed["done"] and camera.aspect > 0:
-                framed["done"] = True
-                with client.atomic():
-                    apply_pose(camera, self._framing(camera.fov, camera.aspect))
+            # the first report gives the browser's canvas shape: frame the robot and its reach for it
+            if not asked["done"] and camera.image_width > 0 and camera.image_height > 0:
+                asked["done"] = True
+                self.framing.request(client, self._framing(camera.fov, camera.aspect))
+            else:
+                self.framing.reported(client)
 
     def _report(self, message: str, client: viser.ClientHandle | None = None) -> None:
         self._log(f"qpreach interact: {message}")

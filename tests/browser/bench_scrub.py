@@ -2,7 +2,7 @@
 
 Run from the repository root (a few minutes; run it alone, it loads both cores)::
 
-    python tests/browser/bench_scrub.py [--clicks 25] [--play 10] [--json bench_scrub.json]
+    python tests/browser/bench_scrub.py [--clicks 25] [--play 10] [--rounds 2] [--no-shadows] [--json FILE]
 
 Two motions are served one after the other in the same browser: the paper's test 2 (121 samples) and a
 motion of 200 reaches of the right hand (``motions.many_reaches``, 22,001 samples). For each:
@@ -192,12 +192,21 @@ def playback(page, viewer, seconds: float) -> dict:
     }
 
 
-def measure(page, paths: dict[str, Path], clicks: int, play: float, rounds: int = 2, seed: int = 1) -> dict:
+def measure(
+    page,
+    paths: dict[str, Path],
+    clicks: int,
+    play: float,
+    rounds: int = 2,
+    shadows: bool = True,
+    seed: int = 1,
+) -> dict:
     """Clicks on each motion's page in turns of ``clicks / rounds`` (so that drifts of the machine's load hit
     every motion alike), then playback of each."""
     viewers = {}
     for name, path in paths.items():
         viewers[name] = serve([path], port=0, block=False, log=lambda message: None)
+        viewers[name].shadow_toggle.value = shadows
         add_sentinel(viewers[name])
 
     def visit(name: str):
@@ -244,6 +253,9 @@ def main(argv: list[str] | None = None) -> int:
         "--play", type=float, default=10.0, help="seconds of playback per motion (default 10)"
     )
     parser.add_argument("--rounds", type=int, default=2, help="turns the clicks are split into (default 2)")
+    parser.add_argument(
+        "--no-shadows", action="store_true", help="as with the page's Shadows box unticked (default: shadows)"
+    )
     parser.add_argument("--json", metavar="FILE", help="write the numbers as JSON")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as folder:
@@ -277,6 +289,7 @@ def main(argv: list[str] | None = None) -> int:
             "clicks": args.clicks,
             "rounds": args.rounds,
             "play_s": args.play,
+            "shadows": not args.no_shadows,
         }
         atomic_write_text(args.json, json.dumps(document, indent=2) + "\n")
     return 0

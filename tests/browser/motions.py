@@ -29,7 +29,7 @@ def hand_reaches(threshold: float = 0.3, duration: float = 0.6, orientation: boo
     ik = qr.IK(
         robot,
         [task],
-        posture=qr.PostureTask(robot.q_rest, gain=0.1, cost=1e-2),
+        posture=qr.PostureTask(robot.q_rest, gain=10.0, cost=1e-2),  # 1/s
         filter=qr.SigmaFilter(threshold, 0.3),
         metric="inertia",
         solver="daqp",
@@ -54,9 +54,7 @@ def many_reaches(count: int = 200, duration: float = 1.1, seed: int = 0) -> qr.m
     ik = qr.IK(
         robot,
         [qr.FrameTask("right_hand", position_cost=1.0)],
-        posture=qr.PostureTask(
-            robot.q_rest, gain=tuning.posture_gains(robot, 100.0), cost=tuning.posture_cost
-        ),
+        posture=qr.PostureTask(robot.q_rest, gain=tuning.posture_gains(robot), cost=tuning.posture_cost),
         filter=tuning.filter,
         metric=tuning.metric,
         solver=tuning.solver,

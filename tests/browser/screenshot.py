@@ -18,11 +18,21 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for the browser package
 
-from browser.chromium import browser_page, dismiss_notifications, wait_for_scene
+import numpy as np
+
+from browser.chromium import (
+    browser_page,
+    dismiss_notifications,
+    wait_for_plots,
+    wait_for_pose,
+    wait_for_scene,
+)
+from browser.pages import only_client, wait_until
 from qpreach.atomic import atomic_path
 from qpreach.experiment import load_tuning, run_experiment
 from qpreach.filter import SigmaFilter
 from qpreach.viewer import serve
+from qpreach.viewer.camera import frame_box, preset_direction
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,7 +53,14 @@ def main(argv: list[str] | None = None) -> int:
                 page.goto(viewer.url)
                 wait_for_scene(page, viewer)
                 dismiss_notifications(page)
-                page.wait_for_timeout(1500)
+                client = only_client(viewer.server)
+                camera = client.camera
+                lower, upper = viewer.scene_box()
+                framed = frame_box(lower, upper, preset_direction("three-quarter"), camera.fov, camera.aspect)
+                # the viewer frames the scene for this browser once it reports its canvas: wait for that view
+                assert wait_until(lambda: np.allclose(camera.position, framed.position, atol=1e-3))
+                wait_for_pose(page, [h for r in viewer.robots for h in r.nodes.values()])
+                wait_for_plots(page, float(viewer.timeline.times[viewer.index]))
                 out = Path(args.out)
                 out.parent.mkdir(parents=True, exist_ok=True)
                 with atomic_path(out) as tmp:
