@@ -14,6 +14,7 @@ from browser.chromium import browser_page, dismiss_notifications, wait_for_scene
 from browser.pages import browser_test, in_view, labelled_input, only_client, page_of, wait_until
 
 import qpreach as qr
+from qpreach.experiment import load_tuning
 from qpreach.motion import Motion
 from qpreach.tracking import reach, track
 from qpreach.viewer.session import ReachSession, build_ik
@@ -45,21 +46,43 @@ def test_a_released_target_is_the_reach_track_makes(session):
     )
     done = reach_and_wait(session, goal)
     assert done.reached and done.final_position_error < 1e-3 and done.final_orientation_error < 1e-2
-    # independent: the offline tracker, same step, same reference and duration, same gains and settling
-    ik = build_ik(session.robot, session.tuning, session.frame, task="pose")
-    offline = track(
-        ik,
-        session.robot.q_rest,
-        [reach("reach 1", goal, session.recording.reaches[0]["duration"])],
+    # the experiments' tracker, built here from the tuning file read again: the same step, reference, duration,
+    # gains, release and posture law give the same samples, recorded in order (reach 2 from where reach 1 ended,
+    # away from the rest posture, where the tuning's moving posture reference matters)
+    tuning = load_tuning()
+    assert tuning.release.mechanism == "handover" and tuning.posture_law == "moving"  # what the tuning ships
+    later = reach_and_wait(
+        session, pin.SE3(start.rotation, start.translation + np.array([0.05, -0.05, 0.05]))
+    )
+    assert later.start == done.settle and later.reached
+    recorded = np.array(session.recording.q)
+    for made, q0, record in zip((done, later), (session.robot.q_rest, recorded[done.settle]), session.recording.reaches,
+                                strict=True):  # fmt: skip
+        tracked = offline(session, tuning, made, q0, record["duration"], release=tuning.release,
+                          posture_law=tuning.posture_law)  # fmt: skip
+        live = recorded[made.start : made.settle + 1]
+        assert live.shape == tracked.q.shape
+        np.testing.assert_allclose(live, tracked.q, atol=1e-12)
+        sigma = np.array(session.recording.sigma)[made.start : made.settle, :6]
+        np.testing.assert_allclose(sigma, tracked.sigma, atol=1e-12)
+    # reach 2 without the tuning's release and posture law is another motion
+    plain = offline(session, tuning, later, recorded[done.settle], session.recording.reaches[1]["duration"])
+    assert plain.q.shape != live.shape or np.abs(plain.q - live).max() > 1e-4
+
+
+def offline(
+    session: ReachSession, tuning, made: qr.Movement, q0: np.ndarray, duration: float, **law
+) -> Motion:
+    """The reach ``made`` of ``session`` tracked offline from ``q0`` by :func:`qpreach.tracking.track`."""
+    goal = pin.SE3(np.asarray(made.goals[session.frame]))
+    return track(
+        build_ik(session.robot, tuning, session.frame, task="pose"),
+        q0,
+        [reach(made.label, goal, duration)],
         rate=session.settings.rate,
         settle=session.settings.settle,
-        feedback_gain=session.tuning.feedback_gain,
-    )
-    live = np.array(session.recording.q[: done.settle + 1])
-    assert live.shape == offline.q.shape
-    np.testing.assert_allclose(live, offline.q, atol=1e-12)
-    np.testing.assert_allclose(
-        np.array(session.recording.sigma)[: done.settle, :6], offline.sigma, atol=1e-12
+        feedback_gain=tuning.feedback_gain,
+        **law,
     )
 
 

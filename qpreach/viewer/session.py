@@ -1,19 +1,19 @@
 """The live reach session behind ``qpreach interact``: drag a target, the human reaches it in real time.
 
-A transform gizmo sets the hand's target. When it is released, the hand reaches it the way ``track`` makes
-every reach of the paper: the geodesic of R³ × SO(3) from the hand's pose to the gizmo's
-(:class:`qpreach.reference.PoseReference`), covered with minimum jerk in a duration given by its SE(3)
-length (eq. 11) at a mean speed, followed step by step through the filtered step (:meth:`qpreach.IK.step`)
-with the closed-loop request of :func:`qpreach.tracking.clik_target`, one step per ``1/rate`` second of wall
-time; then the target holds at the goal until the hand is within a tenth of the tolerances or the settle
-time runs out. A target released during a reach starts a new reach from where the hand is.
+A transform gizmo sets the hand's target. When it is released, the hand reaches it as every reach of the
+experiments is made: :func:`qpreach.tracking.track` with the tuning's step, feedback gain, release and
+posture law, along the geodesic of R³ × SO(3) from the hand's pose to the gizmo's covered with minimum jerk,
+in a duration given by its SE(3) length (eq. 11) at a mean speed, then settling at the goal. The tracker's
+filtered steps (:meth:`qpreach.IK.step`) for the reach are taken when the gizmo is released (a few tens of
+milliseconds for a one-second reach) and shown at the control rate, one sample per ``1/rate`` second of wall
+time. A target released during a reach, or a change of the step, starts a new reach from the sample shown.
 
 The panel switches the σ filter on and off, the metric (inertia or identity) and the task (position, or
-pose: position and orientation); each change rebuilds the step (:func:`build_ik`) and applies from the next
-step. σᵢ, αᵢ and the hand speed (with the minimum-jerk speed of the reach) are plotted live. Every reach is
-recorded; Save writes them as one :class:`qpreach.Motion` file that ``qpreach view`` scrubs (σ and α padded
-with NaN to the largest task's rows when the task changed between reaches). Every browser connected sees
-the same session (the page says so).
+pose: position and orientation); each change rebuilds the step (:func:`build_ik`). σᵢ, αᵢ and the hand speed
+(with the minimum-jerk speed of the reach) are plotted live. Every reach is recorded as it is shown; Save
+writes them as one :class:`qpreach.Motion` file that ``qpreach view`` scrubs (σ and α padded with NaN to a
+pose task's rows when a reach had a position task). Every browser connected sees the same session (the page
+says so).
 
 Obstacles: ``decorate(server, ik)`` is called once the scene is built and whenever the step is rebuilt, so
 that what the step avoids can be drawn there when the step has obstacles.
@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 import tomllib
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
@@ -43,7 +44,7 @@ from ..motion import Motion, Movement
 from ..reference import PoseReference, pose_distance, reach_duration
 from ..robot import Robot, load_robot
 from ..tasks import FrameTask, PostureTask
-from ..tracking import SETTLED, clik_target
+from ..tracking import ReachWarning, reach, track
 from .camera import Framing, apply_pose, frame_box, preset_direction
 from .overlays import path_segments
 from .plots import SHADES, line, shade, value_range, with_margins
@@ -143,15 +144,22 @@ class Recording:
         self.q.append(q.copy())
         self.targets.append(target.homogeneous.copy())
 
-    def add(self, step: Any, target: pin.SE3) -> None:
-        """One step and the reference at the sample it reaches."""
-        self.q.append(step.q.copy())
-        self.targets.append(target.homogeneous.copy())
-        self.sigma.append(_padded(step.sigma))
-        self.alpha.append(_padded(step.alpha))
-        self.active.append(step.active.copy())
-        self.solver.append(str(step.solver))
-        self.status.append(str(step.status))
+    def add(self, motion: Motion, frame: str, k: int) -> None:
+        """Sample ``k ≥ 1`` of ``motion`` (a reach from the last sample recorded) and the step that reached it."""
+        self.q.append(motion.q[k].copy())
+        self.targets.append(np.asarray(motion.targets[frame][k]).copy())
+        self.sigma.append(_padded(motion.sigma[k - 1]))
+        self.alpha.append(_padded(motion.alpha[k - 1]))
+        self.active.append(np.asarray(motion.active[k - 1]).copy())
+        self.solver.append(str(motion.solver[k - 1]))
+        self.status.append(str(motion.status[k - 1]))
+
+    def truncate(self, last: int) -> None:
+        """Forget the samples after ``last``."""
+        for values in (self.q, self.targets):
+            del values[last + 1 :]
+        for values in (self.sigma, self.alpha, self.active, self.solver, self.status):
+            del values[last:]
 
     @property
     def last(self) -> int:
@@ -166,11 +174,10 @@ def _padded(values: np.ndarray) -> np.ndarray:
 
 
 class Reach(NamedTuple):
-    """A reach under way: its reference, its steps (moving, then at most settling), where it started."""
+    """A reach under way: the motion the tracker made of it, its reference, where it starts in the recording."""
 
+    motion: Motion
     reference: PoseReference
-    moving: int
-    settling: int
     start: int
     number: int
 
@@ -218,7 +225,8 @@ class ReachSession:
         self.recording = Recording()
         self.recording.start(self.q, self.hand_pose())
         self.reach: Reach | None = None
-        self.step_in_reach = 0
+        #: sample of the reach under way shown now
+        self.cursor = 0
         self.last_result: Movement | None = None
         self._requested: pin.SE3 | None = None
         self._lock = threading.RLock()
@@ -267,6 +275,9 @@ class ReachSession:
             self.options.update(options)
             self.ik = self._build_ik()
             self.gizmo.disable_rotations = self.options["task"] == "position"
+            if self.reach is not None and self._requested is None:  # go on to the same goal with the new step
+                self._requested = self.reach.reference.goal
+                self._wake.set()
         if self._decorate is not None:
             self._decorate(self.server, self.ik)
 
@@ -284,7 +295,7 @@ class ReachSession:
         self._wake.set()
 
     def _begin(self, goal: pin.SE3) -> None:
-        """Finish the reach under way (interrupted) and start one to ``goal``."""
+        """End the reach under way at the sample shown (interrupted) and make the reach to ``goal`` from there."""
         if self.reach is not None:
             self._finish(interrupted=True)
         start = self.hand_pose()
@@ -295,16 +306,31 @@ class ReachSession:
         duration = reach_duration(
             pose_distance(start, goal, scale), self.settings.mean_speed, self.settings.min_duration
         )
-        reference = PoseReference(start, goal, duration)
-        self.reach = Reach(
-            reference,
-            round(duration * self.settings.rate),
-            round(self.settings.settle * self.settings.rate),
-            self.recording.last,
-            len(self.recording.movements) + 1,
+        number = len(self.recording.movements) + 1
+        with warnings.catch_warnings():  # a goal out of reach is told in the page, not as a warning
+            warnings.simplefilter("ignore", ReachWarning)
+            motion = track(
+                self.ik,
+                self.q,
+                reach(f"reach {number}", {self.frame: goal}, duration),
+                rate=self.settings.rate,
+                settle=self.settings.settle,
+                position_tolerance=self.settings.position_tolerance,
+                orientation_tolerance=self.settings.orientation_tolerance,
+                feedback_gain=self.tuning.feedback_gain,
+                release=self.tuning.release,
+                posture_law=self.tuning.posture_law,
+            )
+        self.reach = Reach(motion, PoseReference(start, goal, duration), self.recording.last, number)
+        self.cursor = 0
+        self.recording.reaches.append(
+            {
+                **self.options,
+                "ik": self.ik.describe(),
+                "duration": duration,
+                "handovers": motion.meta.get("handovers"),
+            }
         )
-        self.step_in_reach = 0
-        self.recording.reaches.append({**self.options, "ik": self.ik.describe(), "duration": duration})
 
     def _errors(self) -> tuple[float, float | None]:
         """Position (m) and orientation (rad, ``None`` for a position task) error to the reach's goal."""
@@ -315,68 +341,65 @@ class ReachSession:
             return position, None
         return position, float(np.linalg.norm(pin.log3(goal.rotation @ actual.rotation.T)))
 
-    def _within(self, fraction: float) -> bool:
-        position, orientation = self._errors()
-        return position <= fraction * self.settings.position_tolerance and (
-            orientation is None or orientation <= fraction * self.settings.orientation_tolerance
-        )
-
     def _advance(self) -> None:
-        """One control step of the reach under way (or its end)."""
+        """Show (and record) the next sample of the reach under way; at its last, the reach is done."""
         reach = self.reach
         assert reach is not None
-        i = self.step_in_reach
-        if i >= reach.moving and (self._within(SETTLED) or i >= reach.moving + reach.settling):
+        self.cursor += 1
+        self.recording.add(reach.motion, self.frame, self.cursor)
+        self.q = reach.motion.q[self.cursor]
+        if self.cursor == reach.motion.t.size - 1:
             self._finish()
-            return
-        k_dt = self.tuning.feedback_gain * self.dt
-        task = self.ik.tasks[0]
-        task.target = clik_target(reach.reference, i * self.dt, self.dt, self.hand_pose(), k_dt)
-        step = self.ik.step(self.q, self.dt)
-        self.q = step.q
-        self.step_in_reach = i + 1
-        self.recording.add(step, reach.reference.pose((i + 1) * self.dt))
 
     def _finish(self, interrupted: bool = False) -> None:
+        """Record the reach under way as a movement: as the tracker ended it, or cut at the sample shown."""
         reach = self.reach
         assert reach is not None
-        position, orientation = self._errors()
-        reached = self._within(1.0)
-        movement = Movement(
-            label=f"reach {reach.number}" + (" (interrupted)" if interrupted else ""),
-            start=reach.start,
-            stop=min(reach.start + reach.moving, self.recording.last),
-            settle=self.recording.last,
-            duration=reach.reference.duration,
-            goals={self.frame: reach.reference.goal.homogeneous.tolist()},
-            final_position_error=position,
-            final_orientation_error=orientation,
-            reached=bool(reached),
-        )
-        self.recording.movements.append(movement)
-        self.last_result = movement
+        (made,) = reach.motion.movements
+        if interrupted:
+            position, orientation = self._errors()
+            tolerances = (self.settings.position_tolerance, self.settings.orientation_tolerance)
+            reached = position <= tolerances[0] and (orientation is None or orientation <= tolerances[1])
+            made = Movement(
+                label=f"{made.label} (interrupted)",
+                start=0,
+                stop=min(made.stop, self.cursor),
+                settle=self.cursor,
+                duration=made.duration,
+                goals=made.goals,
+                final_position_error=position,
+                final_orientation_error=orientation,
+                reached=bool(reached),
+            )
+        shifted = Movement(**{
+            **made.as_dict(),
+            "start": reach.start + made.start,
+            "stop": reach.start + made.stop,
+            "settle": reach.start + made.settle,
+        })  # fmt: skip
+        self.recording.movements.append(shifted)
+        self.last_result = shifted
         self.reach = None
 
     def _run(self) -> None:
-        """The real-time loop: one step per ``dt`` of wall time while a reach runs, asleep otherwise."""
+        """The real-time loop: one sample per ``dt`` of wall time while a reach runs, asleep otherwise."""
         next_tick = time.monotonic()
         last_display = last_plot = 0.0
         while not self._stopped.is_set():
             with self._lock:
                 if self._requested is not None:
                     goal, self._requested = self._requested, None
-                    self._begin(goal)
+                    try:
+                        self._begin(goal)
+                    except QPReachError as exc:  # a failed step: no reach, the session goes on
+                        self._report(f"the reach cannot be made ({exc})")
                     next_tick = time.monotonic()
                 running = self.reach is not None
                 if running:
-                    try:
-                        self._advance()
-                    except QPReachError as exc:  # a failed step ends the reach, the session goes on
-                        self._report(f"the step failed ({exc}); the reach is stopped")
-                        self._finish(interrupted=True)
+                    self._advance()
                     running = self.reach is not None
-                    if not running:
-                        self.idle.set()
+                if not running and self._requested is None:
+                    self.idle.set()
             now = time.monotonic()
             if not running or now - last_display >= 1.0 / DISPLAY_RATE:
                 self._display()
@@ -385,7 +408,8 @@ class ReachSession:
                 self._plot()
                 last_plot = now
             if not running:
-                self._wake.wait()
+                if self._requested is None:
+                    self._wake.wait()
                 self._wake.clear()
                 continue
             next_tick += self.dt
@@ -505,7 +529,7 @@ class ReachSession:
         reach = self.reach
         if reach is not None:
             position, _ = self._errors()
-            t = min(self.step_in_reach * self.dt, reach.reference.duration)
+            t = min(self.cursor * self.dt, reach.reference.duration)
             return (
                 f"**Reach {reach.number}**: {t:.2f} of {reach.reference.duration:.2f} s, "
                 f"hand {position * 1e3:.1f} mm from the target"
