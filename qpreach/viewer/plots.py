@@ -195,7 +195,10 @@ class Plots:
         self.whole_toggle = gui.add_checkbox("Plot whole timeline", initial_value=False)
         for plot in self.plots:
             self._add(plot)
-        self.joint_folder = gui.add_folder("Joint angles")
+        with gui.add_folder("Joint angles") as self.joint_folder:
+            self.joint_input = gui.add_text(
+                "Joints", initial_value="", hint="joint names or patterns (right_*), comma-separated"
+            )
         self.window = self.window_for(self.movements)
 
     @property

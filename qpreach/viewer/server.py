@@ -184,9 +184,7 @@ class Viewer:
             with panel.add_tab("Plots"):
                 self.server.gui.add_html(f"<div style='font-size:0.85em'>{legend_html(tracks)}</div>")
                 self.plots = Plots(self.server, tracks, self.timeline)
-                self.joint_input = self.server.gui.add_text(
-                    "Joints", initial_value="", hint="joint names or patterns (right_*), comma-separated"
-                )
+            self.joint_input = self.plots.joint_input
             panel.dock_left()
             panel.set_width(440)
             self.plots.whole_toggle.on_update(lambda _: self._toggle_whole())

@@ -281,6 +281,22 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"scrubbing cost, 200 reaches / test 2: pose {ratio_pose:.2f}×, plots {ratio_plots:.2f}× (goal ≤ 1.5×)"
     )
+    print("\nAs markdown (README, Viewer):\n")
+    print(
+        "| motion | samples | click → pose (median, p90) | click → plots | playback: frames/s | shown time / wall time | largest lag |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for name, r in results.items():
+        slope, lag = r["real_time_slope"], r["largest_lag_s"]
+        played = "–" if np.isnan(slope) else f"{slope:.2f}"  # too few frames in its 1.2 s for a slope
+        print(
+            f"| {name} | {r['samples']:,} | {r['pose_ms_median']:.0f} ms, {r['pose_ms_p90']:.0f} ms | "
+            f"{r['plots_ms_median']:.0f} ms | {r['frames_per_s']:.1f} | {played} | "
+            f"{'–' if np.isnan(lag) else f'{lag:.2f} s'} |"
+        )
+    print(
+        f"\nScrubbing cost of the long motion: {ratio_pose:.2f}× test 2's (pose), {ratio_plots:.2f}× (plots)."
+    )
     if args.json:
         document = {
             "results": results,
