@@ -10,9 +10,9 @@ motion of 200 reaches of the right hand (``motions.many_reaches``, 22,001 sample
 - **scrubbing**: ``--clicks`` clicks at random places of the timeline slider, the same places for both
   motions, in ``--rounds`` turns (test 2, the long one, test 2, ...) so that drifts of the machine's load hit
   both alike. For each click, the page measures
-  (``performance.now()``, from the click's ``pointerdown``) the time until a frame has been drawn in which
-  the robot's hand part has the pose of the sample the slider shows and the hand path ends there, and the
-  GPU has finished it (``gl.finish()``) (*pose*),
+  (``performance.now()``, from the click's ``pointerdown``) the time until the robot's hand part has the
+  pose of the sample the slider shows and the line geometry three.js draws for the hand path ends there, a
+  frame has been rendered after that, and the GPU has finished it (``gl.finish()``) (*pose*),
   and until every plot's cursor is at that instant (*plots*). The medians are compared: the ratio long /
   test 2 is the cost of the motion's length.
 - **playback**: Play from the start for ``--play`` seconds at 1× (or the whole motion if it is shorter,
@@ -53,7 +53,6 @@ HOOKS = """(table) => {
   const scene = canvases.reduce((a, b) => (a.width * a.height >= b.width * b.height ? a : b));
   const gl = scene.getContext('webgl2') || scene.getContext('webgl');
   const poses = window.__viserMutable.nodePoseData;
-  const tree = window.__viserSceneTree;
   const near = (a, b) => Math.abs(a[0] - b[0]) + Math.abs(a[1] - b[1]) + Math.abs(a[2] - b[2]) < 1e-4;
   const charts = () => Object.values(window.__viserTestpoints.uplots || {}).map((u) => u.chart);
   const cursorAt = (chart, t) => {
@@ -61,23 +60,32 @@ HOOKS = """(table) => {
     for (let i = 1; i < x.length; i++) if (x[i] === t && x[i - 1] === t) return true;
     return false;
   };
+  const lineEnd = (name) => {  // the last point of the line geometry three.js draws for node ``name``
+    const node = window.__viserMutable.nodeRefFromName[name];
+    let end = null;
+    if (node) node.traverse((o) => {
+      const a = o.geometry && o.geometry.attributes && o.geometry.attributes.instanceEnd;
+      if (a) end = Array.from(a.data.array.slice(-3));
+    });
+    return end;
+  };
+  const info = window.__viserTestpoints.rendererInfo.render;
   window.__bench = {table, click: null, play: null};
   document.addEventListener('pointerdown', () => {
     const result = {t0: performance.now()};
     window.__bench.click = null;
-    let poseSeen = null, plotsSeen = null;
+    let poseSeen = null, plotsSeen = null, frameSeen = 0;
     const check = () => {
       const now = performance.now();
       const index = Number(slider.getAttribute('aria-valuenow'));
       const pose = poses[table.node];
-      const path = tree.getState()[table.path];
-      const end = path && path.message.props.points;
+      const end = lineEnd(table.path);
       const want = table.positions[index];
       const posed = pose && pose.poseUpdateState === 'updated' && near(pose.position, want) &&
-        end && near(Array.from(end.slice(-3)), table.hand[index]);
-      if (poseSeen === null && posed) poseSeen = now;
-      else if (poseSeen !== null && result.pose === undefined) {
-        gl.finish();  // the frame drawn since the pose arrived is complete in the GPU process
+        end && near(end, table.hand[index]);
+      if (poseSeen === null && posed) { poseSeen = now; frameSeen = info.frame; }
+      else if (poseSeen !== null && result.pose === undefined && info.frame > frameSeen) {
+        gl.finish();  // a frame has been drawn with that pose and that path, and the GPU process is done
         result.pose = performance.now() - result.t0;
       }
       const t = table.times[index];
@@ -93,7 +101,6 @@ HOOKS = """(table) => {
   window.__benchPlay = (seconds) => new Promise((resolve) => {
     const samples = [];
     const t0 = performance.now();
-    const info = window.__viserTestpoints.rendererInfo.render;
     const frames0 = info.frame;
     const tick = () => {
       const now = performance.now();
