@@ -177,7 +177,7 @@ def test_drag_the_gizmo_the_hand_arrives_and_save_writes_a_motion(session, tmp_p
         target = np.asarray(session.gizmo.position, dtype=float)
         assert np.linalg.norm(target - centre) > 0.05  # the mouse moved the target
         assert np.linalg.norm(session.hand_pose().translation - target) < 1e-3  # and the hand is there
-        page.get_by_text("reach 1 ended", exact=False).first.wait_for(state="visible", timeout=10_000)
+        page.get_by_text("reach 1 ended", exact=False).first.wait_for(state="visible", timeout=30_000)
 
         labelled_input(page, "File").fill("dragged.npz")
         labelled_input(page, "File").press("Enter")

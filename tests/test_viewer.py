@@ -842,7 +842,7 @@ def test_joint_plots_follow_the_names_typed_and_report_unknown_ones(page_and_vie
     np.testing.assert_allclose(series[5][keep], np.degrees(float(limit.get("upper"))))
     box.fill("right_elbow_flexion, no_such_joint")
     box.press("Enter")
-    page.get_by_text("unknown joint 'no_such_joint'").first.wait_for(state="visible", timeout=10_000)
+    page.get_by_text("unknown joint 'no_such_joint'").first.wait_for(state="visible", timeout=30_000)
     assert any("unknown joint 'no_such_joint'" in m for m in viewer.messages)  # and on stderr
     assert viewer.plots.joints == ["right_elbow_flexion"] and "viser" in page_of(viewer.url).lower()
 

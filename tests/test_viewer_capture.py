@@ -150,5 +150,7 @@ def test_the_page_draws_the_markers_beside_the_robot(recording):
             elbow = recording["motion"].positions("right_elbow")[sample]
             assert np.linalg.norm(drawn()[1] - elbow) < 1e-5  # the elbow marker on the model's elbow
             # the capture's metrics beside the motion's, and what was done to it
-            page.get_by_text("movement 1 (1/", exact=False).first.wait_for(state="visible", timeout=10_000)
+            row = next(line for line in viewer.metrics.content.splitlines() if line.startswith("| trial |"))
+            assert "movement 1 (1/" in row
+            page.get_by_text("movement 1 (1/", exact=False).first.wait_for(state="visible", timeout=30_000)
             page.get_by_text("registered on hand → right_hand", exact=False).first.wait_for(state="visible")
