@@ -154,3 +154,26 @@ def test_the_page_draws_the_markers_beside_the_robot(recording):
             assert "movement 1 (1/" in row
             page.get_by_text("movement 1 (1/", exact=False).first.wait_for(state="visible", timeout=30_000)
             page.get_by_text("registered on hand → right_hand", exact=False).first.wait_for(state="visible")
+
+
+def test_a_real_capture_with_occlusions_is_shown_and_measured_as_analyze_does():
+    from qpreach.capture import load_preset, sample_file
+
+    path = sample_file("kinesis")  # 45 trials, occluded frames, a preset that the viewer applies itself
+    with running([], captures=[path], capture_options=CaptureOptions(trial="3")) as viewer:
+        (captured,) = viewer.tracks
+        assert viewer.errors == [] and captured.frame == "index"
+        assert any("'kinesis' preset" in n for n in viewer.notes) and any(
+            "trial 3 (4 of 45)" in n for n in viewer.notes
+        )
+        preset = load_preset("kinesis")
+        capture = load_capture(path, **preset["import"]).trial(3)
+        trial = analyze_capture(capture, AnalysisSettings(**preset["analysis"])).trials[0]
+        accepted = [m for m in trial.movements if m.accepted]
+        assert [v.linearity_index for v in captured.movements] == pytest.approx(
+            [m.metrics["linearity_index"] for m in accepted], rel=1e-9
+        )
+        np.testing.assert_array_equal(np.isnan(captured.speed), np.isnan(trial.speed))  # NaN where unfilled
+        for index in range(0, len(viewer.timeline), 40):  # every instant can be drawn, occlusions too
+            viewer.show(index)
+        assert viewer.index == len(viewer.timeline) - 1 - (len(viewer.timeline) - 1) % 40

@@ -7,8 +7,8 @@ analysis preset of a known data set when its columns match one) becomes a marker
 - one trial of it (``trial``, default the first);
 - its hand marker conditioned and segmented as ``qpreach analyze`` does (:func:`qpreach.capture.
   analyze_capture`: gap filling, zero-lag low-pass, speed threshold), so the linearity index and the speed
-  shown are those ``qpreach analyze`` reports; every other marker is drawn as recorded (on the conditioned
-  sample times; hidden where it was not seen);
+  shown are those ``qpreach analyze`` reports (NaN across the occlusions too long to fill); every other
+  marker is drawn as recorded (on the conditioned sample times; hidden where it was not seen);
 - each accepted movement is a movement of the track (its rejected ones are listed in the page);
 - its time shifted onto the simulation's: ``align="reach"`` (default) starts its first accepted movement with
   the first movement under study of the first simulated motion, ``"start"`` starts it with that motion;
@@ -151,7 +151,8 @@ def load_capture_track(
         movements=movements,
         meta={"kind": "captured", "file": str(path), "marker": hand, "trial": label},
     )
-    return CaptureTrack(make_track(motion, name=path.stem, source=str(path), frame=hand), notes, problems)
+    track = make_track(motion, name=path.stem, source=str(path), frame=hand, speed=trial.speed)
+    return CaptureTrack(track, notes, problems)
 
 
 def _on(times: np.ndarray, recorded: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -186,11 +186,14 @@ def _motion_name(motion: Motion, k: int) -> str:
     return Path(file).stem if file else f"motion {k}"
 
 
-def make_track(motion: Motion, name: str, source: str = "", frame: str | None = None) -> Track:
+def make_track(
+    motion: Motion, name: str, source: str = "", frame: str | None = None, speed: np.ndarray | None = None
+) -> Track:
     """Prepare ``motion`` for display (hand frame, trajectories, movements and metrics).
 
     ``frame`` (a frame of the robot, or a marker) overrides the default hand frame; if the motion has no such
-    frame, the default is shown and :attr:`Track.notes` says why.
+    frame, the default is shown and :attr:`Track.notes` says why. ``speed`` (m/s, one per sample) replaces
+    the central differences of the hand path (a capture's, differentiated where its gaps were conditioned).
     """
     if motion.t.size < 2:
         raise _error(source or name, f"has {motion.t.size} sample(s); the viewer needs at least 2")
@@ -217,7 +220,7 @@ def make_track(motion: Motion, name: str, source: str = "", frame: str | None = 
         has_orientation=has_orientation,
         positions=positions,
         rotations=rotations,
-        speed=speed_profile(motion.t, positions),
+        speed=speed_profile(motion.t, positions) if speed is None else np.asarray(speed, dtype=float),
         angular_speed=None if rotations is None else angular_speed(motion.t, rotations),
         movements=_movements(motion, frame, positions, rotations),
         threshold=None if threshold is None else float(threshold),
