@@ -262,8 +262,20 @@ class Robot:
         return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}{base}, end_effector={self.end_effector!r})"
 
     def geometry(self, kind: str = "visual") -> pin.GeometryModel:
-        """Visual or collision geometry of the robot (parsed once, then cached)."""
+        """Visual or collision geometry of the robot as its URDF gives it (parsed once, then cached)."""
         return _geometry(self, kind)
+
+    @property
+    def collision_model(self) -> pin.GeometryModel:
+        """The geometry collision avoidance measures (built once, then cached; :mod:`qpreach.collision_model`):
+        coal capsules for ``human23``, the URDF's collision elements (meshes as convex hulls) otherwise; empty
+        when the URDF has none."""
+        cache = self.__dict__.setdefault("_geometry_cache", {})
+        if "collision_model" not in cache:
+            from .collision_model import build_collision_model
+
+            cache["collision_model"] = build_collision_model(self)
+        return cache["collision_model"]
 
     def _q_name(self, index: int) -> str:
         return _coordinate_name(self.model, index, self.model.idx_qs, self.model.nqs)

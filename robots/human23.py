@@ -4,7 +4,8 @@ Every number lives in the data files of ``robots/human23/``; this module only as
 
 - ``anthropometry.toml``: de Leva's (1996) male segment table, reference subject, accepted ranges;
 - ``joints.toml``: structure, axes and sign conventions, ranges of motion, limits, velocity limits;
-- ``geometry.toml``: geometric assumptions (shoulder centres, palm tool point, capsules, MuJoCo);
+- ``geometry.toml``: geometric assumptions (shoulder centres, palm tool point, capsules, MuJoCo); the capsules
+  (:func:`capsules`) are the collision geometry of ``qpreach.Robot.collision_model``;
 - ``postures.toml``: the named postures (``rest``, ``arm_stretched``).
 
 Scaling (de Leva): a segment of table length ``L₀`` (m), mass fraction ``μ``, centre-of-mass
@@ -48,6 +49,17 @@ from qpreach.exceptions import InvalidParameterError
 #: Parameters of :func:`subject_parameters` and their units.
 PARAMETERS = {"stature": "m", "mass": "kg"}
 _RADII = ("sagittal", "transverse", "longitudinal")
+
+
+class Capsule(NamedTuple):
+    """A capsule of the collision and display geometry: the points within ``radius`` (m) of the segment from
+    ``a`` to ``b`` (m, in the frame of link ``body``); ``a == b`` is a sphere."""
+
+    name: str
+    body: str
+    a: np.ndarray
+    b: np.ndarray
+    radius: float
 
 
 class _Body(NamedTuple):
@@ -191,10 +203,40 @@ def _joint(robot: ET.Element, name: str, parent: str, child: str, xyz: Any, **li
         ET.SubElement(joint, "limit", {k: _num(v) for k, v in limit.items()})
 
 
+def _scale(subject: dict[str, float]) -> float:
+    return subject["stature"] / _data("anthropometry")["subject"]["reference_stature"]
+
+
+def _bodies(scale: float, mass: float) -> dict[str, _Body]:
+    """Every segment's body, by link name (the root and each joint group's child)."""
+    joints = _data("joints")
+    root = joints["root"]
+    bodies = {root["body"]: _body(root, "", scale, mass)}
+    for group in joints["group"]:
+        for side in _sides(group):
+            bodies[_named(group["child"], side)] = _body(group, side, scale, mass)
+    return bodies
+
+
+def capsules(**parameters: float) -> list[Capsule]:
+    """The capsules of ``geometry.toml`` for the subject of :func:`subject_parameters` (``stature`` in m, ``mass``
+    in kg; de Leva's reference subject by default), in file order, sides expanded."""
+    subject = subject_parameters(**parameters)
+    scale = _scale(subject)
+    bodies = _bodies(scale, subject["mass"])
+    out = []
+    for capsule in _data("geometry")["capsule"]:
+        for side in _sides(capsule):
+            body = _named(capsule["body"], side)
+            a, b = (_point(capsule[end], bodies[body], side, scale) for end in ("a", "b"))
+            out.append(Capsule(_named(capsule["name"], side), body, a, b, capsule["radius"] * scale))
+    return out
+
+
 def urdf_text(stature: float, mass: float) -> str:
     """URDF of the subject of ``stature`` (m) and ``mass`` (kg), for Pinocchio and for MuJoCo."""
     subject = subject_parameters(stature=stature, mass=mass)
-    scale = subject["stature"] / _data("anthropometry")["subject"]["reference_stature"]
+    scale = _scale(subject)
     joints, geometry = _data("joints"), _data("geometry")
     robot = ET.Element("robot", name="human23")
     robot.append(
@@ -208,16 +250,14 @@ def urdf_text(stature: float, mass: float) -> str:
     ET.SubElement(ET.SubElement(robot, "mujoco"), "compiler", compiler)
     ET.SubElement(ET.SubElement(robot, "material", name="skin"), "color", rgba="0.86 0.7 0.58 1")
 
-    root = joints["root"]
-    bodies = {root["body"]: _body(root, "", scale, subject["mass"])}
-    links = [root["body"]]
+    bodies = _bodies(scale, subject["mass"])
+    links = [joints["root"]["body"]]
     for group in joints["group"]:
         for side in _sides(group):
             parent, child = _named(group["parent"], side), _named(group["child"], side)
             up = bodies[parent]
             offset = geometry["offsets"].get(group.get("offset", ""), (0.0, 0.0, 0.0))
             xyz = up.length * up.direction + _mirror(offset, side) * scale
-            bodies[child] = _body(group, side, scale, subject["mass"])
             for k, spec in enumerate(group["joint"]):
                 name = _named(spec["name"], side)
                 link = child if k == len(group["joint"]) - 1 else f"{name}_link"
@@ -241,11 +281,8 @@ def urdf_text(stature: float, mass: float) -> str:
         ET.SubElement(inertial, "mass", value=_num(body.mass))
         moments = dict(zip(("ixx", "iyy", "izz"), map(_num, body.inertia), strict=True))
         ET.SubElement(inertial, "inertia", moments | {"ixy": "0", "ixz": "0", "iyz": "0"})
-    for capsule in geometry["capsule"]:
-        for side in _sides(capsule):
-            name = _named(capsule["body"], side)
-            a, b = (_point(capsule[end], bodies[name], side, scale) for end in ("a", "b"))
-            _capsule(elements[name], a, b, capsule["radius"] * scale)
+    for capsule in capsules(**subject):
+        _capsule(elements[capsule.body], capsule.a, capsule.b, capsule.radius)
     ET.indent(robot, space="  ")
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
 
