@@ -91,6 +91,14 @@ class InvalidTargetError(QPReachError, ValueError):
     """A task target is missing, non-finite or not a proper rigid transform."""
 
 
+class InvalidObstacleError(QPReachError, ValueError):
+    """An obstacle's name, shape (not a coal collision geometry) or placement (not a rigid transform) is invalid."""
+
+
+class CollisionModelError(QPReachError, ValueError):
+    """Collision avoidance was asked of a robot without the geometry it needs (a URDF with no collision elements)."""
+
+
 class SolverFailure(QPReachError, RuntimeError):
     """The QP backend did not return a solution; the message names the solver and its status."""
 

@@ -64,23 +64,24 @@ def check_rotations(
     return rotations
 
 
-def as_se3(target: pin.SE3 | npt.ArrayLike, what: str = "target") -> pin.SE3:
-    """A validated rigid transform (a copy) from a ``pin.SE3`` or a 4×4 homogeneous matrix (m)."""
+def as_se3(
+    target: pin.SE3 | npt.ArrayLike, what: str = "target", error: type[QPReachError] = InvalidTargetError
+) -> pin.SE3:
+    """A validated rigid transform (a copy) from a ``pin.SE3`` or a 4×4 homogeneous matrix (m); ``error`` (default
+    :class:`InvalidTargetError`) names what is wrong otherwise."""
     if isinstance(target, pin.SE3):
         rotation, translation = target.rotation, target.translation  # pin.SE3 hands out copies
     else:
         try:
             matrix = np.asarray(target, dtype=float)
         except (TypeError, ValueError):
-            raise InvalidTargetError(f"{what} must be a pinocchio.SE3 or a 4x4 matrix of numbers") from None
+            raise error(f"{what} must be a pinocchio.SE3 or a 4x4 matrix of numbers") from None
         if matrix.shape != (4, 4):
-            raise InvalidTargetError(
-                f"{what} must be a pinocchio.SE3 or a 4x4 matrix, got shape {matrix.shape}"
-            )
+            raise error(f"{what} must be a pinocchio.SE3 or a 4x4 matrix, got shape {matrix.shape}")
         rotation, translation = matrix[:3, :3], matrix[:3, 3]
     if not math.isfinite(translation @ translation):
-        raise InvalidTargetError(f"{what} has non-finite entries")
-    check_rotations(rotation[None], f"{what} rotation")
+        raise error(f"{what} has non-finite entries")
+    check_rotations(rotation[None], f"{what} rotation", error)
     return pin.SE3(rotation, translation)
 
 

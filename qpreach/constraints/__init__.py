@@ -1,0 +1,11 @@
+"""Hard constraints of the step beyond the joint limits: general inequality rows ``A dq ≤ b`` of the QP.
+
+A constraint is passed as ``IK(..., constraints=[...])``. At every step :meth:`Constraint.evaluate` returns its rows
+at ``q`` (or ``None`` when it has none there); the step's closed form is used only when it satisfies them
+(DESIGN.md, "Collision avoidance").
+"""
+
+from .base import Constraint, ConstraintRows, Contact
+from .collision import CollisionAvoidance
+
+__all__ = ["CollisionAvoidance", "Constraint", "ConstraintRows", "Contact"]

@@ -1,0 +1,443 @@
+"""Collision avoidance: the velocity damper of Faverjon & Tournassoud (1987) on pairs of geometries, as QP rows.
+
+For a pair at signed distance ``d`` (coal, through ``pin.computeDistance``) with witness points ``p_a``, ``p_b`` and
+unit normal ``n`` (from a to b), the distance changes at ``ḋ = nᵀ(v_b − v_a)``, the velocities of the witness points
+seen as points of their bodies: ``v_p = J_v(j) q̇ + ω_j × (p − o_j)``, from the joint Jacobian of the body's joint
+``j`` (origin ``o_j``, ``LOCAL_WORLD_ALIGNED``). So ``ḋ = J_d q̇`` with
+
+    J_d = [n, (p_b − o_b) × n] · J(j_b) − [n, (p_a − o_a) × n] · J(j_a)      (1×6 · 6×nv each; 0 for an obstacle)
+
+Faverjon & Tournassoud's damper ``ḋ ≥ −ξ (d − d_s)/(d_i − d_s)`` (``d_s`` the minimum distance, ``d_i`` the
+detection distance: only pairs closer than ``d_i`` get a row) is linear in ``d``: with the rate ``k = ξ/(d_i − d_s)``
+(1/s) it is ``ḋ ≥ −k (d − d_s)``, and over a step of ``dt`` its exact decay allows the distance to shrink by the
+fraction ``f = 1 − exp(−k dt)`` of ``d − d_s``. One row per pair:
+
+    −J_d dq ≤ f (d − d_s)
+
+(mink's ``CollisionAvoidanceLimit`` with ``gain = f``). A pair closer than ``d_s`` (penetration included) gets
+``b < 0``: it must move apart, at the rate ``k``, by at most half of what the joint box allows it; if the QP has no
+solution with every such row the step relaxes them to ``b = 0`` (no closer), which ``dq = 0`` satisfies.
+
+Which pairs are far is proved, not measured, at most steps: a point of geometry ``g`` moves at most
+``Σ_j L_gj |Δq_j|`` when the configuration moves by ``Δq = q ⊖ q_ref`` (``L_gj`` the longest lever of joint ``j`` on
+``g``: 1 for a translation, for a rotation the joint's distance to the farthest point of ``g`` along the chain,
+Σ link offsets + the geometry's bounding sphere; a bound at every configuration). So while
+``max_p (L_a + L_b)_p · |Δq| < min_p d_p(q_ref) − d_i`` over the far pairs, none of them is within ``d_i`` and
+nothing is computed for them; otherwise their distances are recomputed (``pin.computeDistances``, one call) at
+``q`` and ``q_ref = q``. Pairs within ``d_i`` plus a hysteresis band are computed exactly at every step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import CollisionModelError, InvalidObstacleError, InvalidParameterError, UnknownNameError
+from ..joints import mimic_joints, translational_tangent
+from ..obstacles import Obstacle
+from ..tasks.gain import check_rates, fraction_per_step
+from .base import Constraint, ConstraintRows, Contact
+
+if TYPE_CHECKING:
+    from ..robot import Robot
+
+__all__ = ["DEFAULT_GAIN", "HYSTERESIS", "SEPARATION_SHARE", "CollisionAvoidance"]
+
+#: Default damper rate k (1/s): at the default detection distance a pair may approach at
+#: k (d_i − d_s) = 0.45 m/s (ξ of Faverjon & Tournassoud), about a brisk hand speed, slowing as it closes in.
+DEFAULT_GAIN = 10.0
+#: Width of the band above the detection distance, as a fraction of it, where pairs are computed at every step.
+HYSTERESIS = 0.2
+#: A pair closer than its minimum distance is asked to move apart by at most this share of what the box allows.
+SEPARATION_SHARE = 0.5
+
+_WORLD = pin.ReferenceFrame.WORLD
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise ``a × b`` of (r, 3) arrays (``np.cross`` costs ~20 µs per call at this size)."""
+    return np.stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ],
+        axis=1,
+    )
+
+
+class CollisionAvoidance(Constraint):
+    """Keep pairs of geometries at least ``min_distance`` apart: a hard inequality row per pair within
+    ``detection_distance`` (module docstring).
+
+    Args:
+        robot: from :func:`qpreach.load_robot`; its geometry is :attr:`qpreach.Robot.collision_model`.
+        obstacles: :class:`~qpreach.Obstacle` objects, fixed in the world.
+        self_collision: check pairs of the robot's own geometries.
+        pairs: ``None``: every pair of robot geometries that are neither on adjacent bodies nor closer than
+            ``min_distance`` at ``robot.q_rest`` (with ``self_collision``), plus every pair of a moving robot
+            geometry and an obstacle. A list of ``(name, name)`` restricts the check to exactly those pairs.
+            Two geometries are on adjacent bodies when they share their joint or when one's joint is the nearest
+            geometry-carrying ancestor of the other's (the massless links between the rotations of one
+            anatomical joint are skipped; the world carries the fixed geometries).
+        min_distance: d_s ≥ 0 (m), the distance every pair keeps.
+        detection_distance: d_i > d_s (m): pairs closer than this get a row.
+        gain: k > 0 (1/s), the damper's rate (``inf``: the whole margin ``d − d_s`` in one step).
+
+    Raises:
+        CollisionModelError: the robot has no collision geometry (a URDF with no ``<collision>`` elements).
+        UnknownNameError: a name in ``pairs`` is neither a robot geometry nor an obstacle (lists the valid ones).
+        InvalidParameterError: a distance that is negative, NaN or infinite, ``detection_distance ≤
+            min_distance``, a bad gain, a pair that cannot move, or nothing to check.
+        InvalidObstacleError: an obstacle that is not an :class:`~qpreach.Obstacle`, or a repeated name.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        obstacles: Iterable[Obstacle] = (),
+        self_collision: bool = True,
+        pairs: Sequence[tuple[str, str]] | None = None,
+        min_distance: float = 0.005,
+        detection_distance: float = 0.05,
+        gain: float = DEFAULT_GAIN,
+    ) -> None:
+        self.min_distance = _distance(min_distance, "min_distance")
+        self.detection_distance = _distance(detection_distance, "detection_distance")
+        if self.detection_distance <= self.min_distance:
+            raise InvalidParameterError(
+                f"detection_distance ({detection_distance!r} m) must be greater than min_distance "
+                f"({min_distance!r} m)"
+            )
+        rate = check_rates(gain, "collision gain", zero=False)
+        if not isinstance(rate, float):
+            raise InvalidParameterError(f"collision gain must be one number of 1/s, got {gain!r}")
+        self.gain = rate
+        self.robot = robot
+        self.self_collision = bool(self_collision)
+        self.obstacles = tuple(obstacles)
+        for obstacle in self.obstacles:
+            if not isinstance(obstacle, Obstacle):
+                raise InvalidObstacleError(
+                    f"obstacles must be qpreach.Obstacle objects, got {type(obstacle).__name__}"
+                )
+        self.geometry = self._geometry_model()
+        self.names = [obj.name for obj in self.geometry.geometryObjects]
+        index = self._pair_indices(pairs)
+        for a, b in index:
+            self.geometry.addCollisionPair(pin.CollisionPair(a, b))
+        self.pairs: tuple[tuple[str, str], ...] = tuple((self.names[a], self.names[b]) for a, b in index)
+        self._index = np.array(index, dtype=int).reshape(-1, 2)
+        self._joint = np.array([obj.parentJoint for obj in self.geometry.geometryObjects], dtype=int)
+        self._data = robot.model.createData()
+        self._geometry_data = pin.GeometryData(self.geometry)
+        levers = self._levers()
+        self._reach = levers[self._index[:, 0]] + levers[self._index[:, 1]]  # (P, nv) bound of |ḋ| per |q̇_j|
+        self._vector = robot.nq == robot.nv and not robot._unit_parts  # q ⊖ q_ref = q − q_ref
+        self._near_band = self.detection_distance * (1.0 + HYSTERESIS)
+        self._far_band = self.detection_distance * (1.0 + 2.0 * HYSTERESIS)
+        self._near = np.zeros(len(self.pairs), dtype=bool)
+        self._near_list: list[int] = []  # the same, as indices
+        self._moved = np.zeros(robot.nv)
+        self._q_ref: np.ndarray | None = None  # where the far pairs' margin was measured
+        self._margin = -math.inf  # min over far pairs of d(q_ref) − d_i, less what the near→far moves cost
+        self._far_reach = self._reach.max(axis=0) if len(self.pairs) else np.zeros(robot.nv)
+
+    # -- construction ---------------------------------------------------------------------------------------
+
+    def _geometry_model(self) -> pin.GeometryModel:
+        robot_geometry = self.robot.collision_model
+        if robot_geometry.ngeoms == 0 and (self.self_collision or self.obstacles):
+            source = self.robot.source.get("urdf", self.robot.name)
+            raise CollisionModelError(
+                f"robot {self.robot.name!r} has no collision geometry: its URDF ({source}) has no <collision> "
+                "elements, so neither self-collision nor obstacles can be checked; add <collision> elements to "
+                "the URDF"
+            )
+        geometry = robot_geometry.clone()
+        taken = {obj.name for obj in geometry.geometryObjects}
+        for obstacle in self.obstacles:
+            if obstacle.name in taken:
+                raise InvalidObstacleError(
+                    f"obstacle name {obstacle.name!r} is already a geometry of robot {self.robot.name!r} or another "
+                    "obstacle; give each obstacle its own name"
+                )
+            taken.add(obstacle.name)
+            geometry.addGeometryObject(
+                pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement, obstacle.shape)
+            )
+        return geometry
+
+    def _pair_indices(self, pairs: Sequence[tuple[str, str]] | None) -> list[tuple[int, int]]:
+        n_robot = self.geometry.ngeoms - len(self.obstacles)
+        joint = [obj.parentJoint for obj in self.geometry.geometryObjects]
+        moving = [k < n_robot and joint[k] != 0 for k in range(self.geometry.ngeoms)]
+        if pairs is None:
+            out = [(a, n_robot + o) for o in range(len(self.obstacles)) for a in range(n_robot) if moving[a]]
+            if self.self_collision:
+                out = self._self_pairs(n_robot, moving) + out
+            if not out:
+                raise InvalidParameterError(
+                    f"CollisionAvoidance on robot {self.robot.name!r} has no pair to check"
+                    + ("" if self.self_collision else ": self_collision is off and there is no obstacle")
+                )
+            return out
+        out, seen = [], set()
+        for pair in pairs:
+            if isinstance(pair, str) or len(pair) != 2:
+                raise InvalidParameterError(f"pairs must be (name, name) tuples, got {pair!r}")
+            a, b = (self._geometry_id(name) for name in pair)
+            if a == b:
+                raise InvalidParameterError(f"pair {tuple(pair)!r} names one geometry twice")
+            if not (moving[a] or moving[b]):
+                raise InvalidParameterError(
+                    f"pair {tuple(pair)!r}: neither geometry moves (both fixed to the world)"
+                )
+            if a < n_robot and b < n_robot:
+                if not self.self_collision:
+                    raise InvalidParameterError(
+                        f"pair {tuple(pair)!r} is a self-collision pair, but self_collision=False"
+                    )
+                if joint[a] == joint[b]:
+                    raise InvalidParameterError(
+                        f"pair {tuple(pair)!r}: both geometries are on one body, their distance never changes"
+                    )
+            key = (min(a, b), max(a, b))
+            if key not in seen:
+                seen.add(key)
+                out.append(key)
+        if not out:
+            raise InvalidParameterError(
+                "pairs is empty: give at least one (name, name) pair, or None for all"
+            )
+        return out
+
+    def _geometry_id(self, name: object) -> int:
+        if not isinstance(name, str) or name not in self.names:
+            raise UnknownNameError(
+                "geometry",
+                name,
+                self.names,
+                hint=f"collision geometries of {self.robot.name!r} and obstacles",
+            )
+        return self.names.index(name)
+
+    def _self_pairs(self, n_robot: int, moving: list[bool]) -> list[tuple[int, int]]:
+        """Robot pairs neither on adjacent bodies nor closer than ``min_distance`` at ``q_rest``."""
+        model = self.robot.model
+        joint = [obj.parentJoint for obj in self.geometry.geometryObjects[:n_robot]]
+        carriers = set(joint)
+
+        def body_above(j: int) -> int:  # the nearest ancestor joint that carries geometry (0: the world)
+            j = model.parents[j]
+            while j != 0 and j not in carriers:
+                j = model.parents[j]
+            return j
+
+        candidates = [
+            (a, b)
+            for a in range(n_robot)
+            for b in range(a + 1, n_robot)
+            if (moving[a] or moving[b])
+            and joint[a] != joint[b]
+            and body_above(joint[a]) != joint[b]
+            and body_above(joint[b]) != joint[a]
+        ]
+        if not candidates:
+            return []
+        probe = self.geometry.clone()  # a copy with these pairs only
+        for a, b in candidates:
+            probe.addCollisionPair(pin.CollisionPair(a, b))
+        probe_data = pin.GeometryData(probe)
+        pin.computeDistances(model, model.createData(), probe, probe_data, self.robot.q_rest)
+        return [
+            pair
+            for pair, result in zip(candidates, probe_data.distanceResults, strict=True)
+            if result.min_distance > self.min_distance
+        ]
+
+    def _levers(self) -> np.ndarray:
+        """``L`` (geometries × nv): the most a point of geometry g moves (m) per unit of tangent component j."""
+        model = self.robot.model
+        translation = translational_tangent(model)
+        mimic = {
+            model.getJointId(m.name): (model.getJointId(m.primary), abs(m.scaling))
+            for m in mimic_joints(model)
+        }
+        levers = np.zeros((self.geometry.ngeoms, model.nv))
+        for g, obj in enumerate(self.geometry.geometryObjects):
+            if obj.parentJoint == 0:
+                continue
+            shape = obj.geometry
+            shape.computeLocalAABB()
+            reach = float(np.linalg.norm(obj.placement.act(np.asarray(shape.aabb_center)))) + float(
+                shape.aabb_radius
+            )
+            chain = [int(j) for j in model.supports[obj.parentJoint] if j > 0]
+            for k, j in enumerate(chain):
+                # from joint j's origin to the farthest point of g: the offsets of the joints below it, then g
+                radius = reach + sum(
+                    float(np.linalg.norm(model.jointPlacements[i].translation)) for i in chain[k + 1 :]
+                )
+                jid, scale = mimic.get(j, (j, 1.0))
+                start, width = model.idx_vs[jid], model.nvs[jid]
+                for v in range(start, start + width):
+                    levers[g, v] += scale * (1.0 if translation[v] else radius)
+        return levers
+
+    # -- the step -------------------------------------------------------------------------------------------
+
+    def evaluate(
+        self, q: np.ndarray, dt: float, lower: np.ndarray, upper: np.ndarray
+    ) -> ConstraintRows | None:
+        """The rows ``−J_d dq ≤ f (d − d_s)`` of the pairs within the detection distance at ``q``; ``None`` if none."""
+        # the hot path when nothing is near: a few vector operations, no kinematics (see `qpreach bench`)
+        moved = None
+        if self._q_ref is None:
+            stale = True
+        else:
+            moved = self._moved
+            if self._vector:
+                np.subtract(q, self._q_ref, out=moved)
+            else:
+                moved[:] = pin.difference(self.robot.model, self._q_ref, q)
+            np.abs(moved, out=moved)
+            stale = self._far_reach @ moved >= self._margin
+        if not stale and not self._near_list:
+            return None  # every pair is provably beyond the detection distance
+        model, data, geometry, geometry_data = (
+            self.robot.model,
+            self._data,
+            self.geometry,
+            self._geometry_data,
+        )
+        pin.computeJointJacobians(model, data, q)
+        pin.updateGeometryPlacements(model, data, geometry, geometry_data)
+        if stale:
+            self._refresh(q)
+            moved = None
+        found = []
+        for p in list(self._near_list):
+            result = pin.computeDistance(geometry, geometry_data, p)
+            d = result.min_distance
+            if d < self.detection_distance:
+                found.append((p, d, result))
+            elif d > self._far_band:
+                self._to_far(p, d, moved)
+        if not found:
+            return None
+        return self._rows(found, dt, lower, upper)
+
+    def _refresh(self, q: np.ndarray) -> None:
+        """Distances of the far pairs at ``q`` (one ``computeDistances``): the ones within the band become near,
+        and the smallest of the rest sets the margin, measured from ``q_ref = q``."""
+        geometry, geometry_data, near = self.geometry, self._geometry_data, self._near
+        self._q_ref = q.copy()
+        if near.all():
+            self._margin = math.inf
+            return
+        closest = pin.computeDistances(geometry, geometry_data)  # active pairs only: the far ones
+        results = geometry_data.distanceResults
+        if results[closest].min_distance < self._near_band:  # something comes near: look at every far pair
+            for p in np.flatnonzero(~near).tolist():
+                if results[p].min_distance < self._near_band:
+                    near[p] = True
+                    geometry_data.deactivateCollisionPair(p)
+            self._near_list = np.flatnonzero(near).tolist()
+            far = np.flatnonzero(~near).tolist()
+            self._margin = min((results[p].min_distance for p in far), default=math.inf)
+        else:
+            self._margin = results[closest].min_distance
+        self._margin -= self.detection_distance
+        self._far_reach = self._reach[~near].max(axis=0) if not near.all() else np.zeros(self.robot.nv)
+
+    def _to_far(self, p: int, d: float, moved: np.ndarray | None) -> None:
+        """Move pair ``p`` (at distance ``d`` now) to the far set if the far margin, measured at ``q_ref``, can
+        cover it: from ``q_ref`` it is at least ``d − reach·|q ⊖ q_ref|`` away."""
+        slack = d - self.detection_distance - (0.0 if moved is None else float(self._reach[p] @ moved))
+        if slack <= 0.0:
+            return
+        self._near[p] = False
+        self._near_list.remove(p)
+        self._geometry_data.activateCollisionPair(p)
+        self._margin = min(self._margin, slack)
+        self._far_reach = np.maximum(self._far_reach, self._reach[p])
+
+    def _rows(
+        self, found: list[tuple[int, float, Any]], dt: float, lower: np.ndarray, upper: np.ndarray
+    ) -> ConstraintRows:
+        """``A = −J_d``, ``b = f (d − d_s)`` (capped for separating pairs) of the pairs in ``found``.
+
+        In the WORLD convention a point ``p`` of the body of joint ``j`` moves at ``v + ω × p`` (``J(j)`` =
+        ``[v; ω]`` per unit q̇), so ``nᵀv_p = [n, p × n] · J(j)``.
+        """
+        model, data = self.robot.model, self._data
+        pairs = [p for p, _, _ in found]
+        distance = np.array([d for _, d, _ in found])
+        point_a = np.array([r.getNearestPoint1() for _, _, r in found])
+        point_b = np.array([r.getNearestPoint2() for _, _, r in found])
+        normal = np.array([r.normal for _, _, r in found])
+        joints = self._joint[self._index[pairs]]  # (r, 2) the joints of both geometries, 0 for the world
+        used = sorted({j for j in joints.ravel().tolist() if j})
+        stacked = np.zeros((len(used) + 1, 6, model.nv))  # slot 0: the world, which does not move
+        for k, j in enumerate(used):
+            stacked[k + 1] = pin.getJointJacobian(model, data, j, _WORLD)
+        slot = np.searchsorted(used, joints) + 1
+        slot[joints == 0] = 0
+        weights_a = np.concatenate([normal, _cross(point_a, normal)], axis=1)  # (r, 6)
+        weights_b = np.concatenate([normal, _cross(point_b, normal)], axis=1)
+        J = np.einsum("rk,rkn->rn", weights_b, stacked[slot[:, 1]])
+        J -= np.einsum("rk,rkn->rn", weights_a, stacked[slot[:, 0]])
+        fraction = 1.0 if self.gain == math.inf else fraction_per_step(self.gain, dt)
+        b = fraction * (distance - self.min_distance)
+        separating = b < 0.0
+        if separating.any():  # closer than d_s: move apart, by no more than a share of what the box allows
+            capacity = np.maximum(J * lower, J * upper).sum(axis=1)
+            b = np.where(separating, np.maximum(b, -SEPARATION_SHARE * capacity), b)
+        names, new = self.pairs, tuple.__new__  # NamedTuple's generated __new__ costs ~1 µs a contact
+        contacts = tuple(
+            new(Contact, (names[p], d, point_a[i], point_b[i], normal[i], False))
+            for i, (p, d) in enumerate(zip(pairs, distance.tolist(), strict=True))
+        )
+        return ConstraintRows(-J, b, contacts, separating)
+
+    # -- description ----------------------------------------------------------------------------------------
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data (JSON): the parameters, the pairs and the obstacles (:meth:`qpreach.Obstacle.as_dict`)."""
+        return {
+            "type": "collision_avoidance",
+            "self_collision": self.self_collision,
+            "min_distance_m": self.min_distance,
+            "detection_distance_m": self.detection_distance,
+            "gain_per_s": self.gain if math.isfinite(self.gain) else "inf",
+            "pairs": [list(pair) for pair in self.pairs],
+            "obstacles": [obstacle.as_dict() for obstacle in self.obstacles],
+        }
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """Signed distance (m) of every pair of :attr:`pairs` at ``q`` (all computed, on a private data)."""
+        model = self.robot.model
+        geometry_data = pin.GeometryData(self.geometry)
+        pin.computeDistances(
+            model, model.createData(), self.geometry, geometry_data, self.robot.check_configuration(q)
+        )
+        return np.array([result.min_distance for result in geometry_data.distanceResults])
+
+    def __repr__(self) -> str:
+        return (
+            f"CollisionAvoidance({self.robot.name!r}, {len(self.pairs)} pairs, obstacles="
+            f"{[o.name for o in self.obstacles]}, min_distance={self.min_distance}, "
+            f"detection_distance={self.detection_distance}, gain={self.gain})"
+        )
+
+
+def _distance(value: object, name: str) -> float:
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and value >= 0.0):
+        raise InvalidParameterError(f"{name} must be a finite number of metres >= 0, got {value!r}")
+    return float(value)
