@@ -6,9 +6,12 @@ After Datas, Chiron & Fourquet, *On geodesic paths and least-cost motions for hu
 from importlib.metadata import PackageNotFoundError, version
 
 from . import metrics
+from .constraints import CollisionAvoidance
 from .exceptions import (
     CaptureError,
+    CollisionModelError,
     InvalidConfigurationError,
+    InvalidObstacleError,
     InvalidParameterError,
     InvalidTargetError,
     MotionFileError,
@@ -26,9 +29,10 @@ from .exceptions import (
 from .filter import SigmaFilter
 from .ik import IK, Step
 from .motion import Motion, Movement
+from .obstacles import Obstacle
 from .reference import PoseReference, via_point_references
 from .robot import Robot, available_robots, load_robot
-from .tasks import FrameTask, PostureTask
+from .tasks import ComTask, FrameTask, PostureTask, RelativeFrameTask
 from .tracking import Reach, ReachWarning, reach, track
 
 try:
@@ -39,18 +43,24 @@ except PackageNotFoundError:  # running from a source tree that was never instal
 __all__ = [
     "IK",
     "CaptureError",
+    "CollisionAvoidance",
+    "CollisionModelError",
+    "ComTask",
     "FrameTask",
     "InvalidConfigurationError",
+    "InvalidObstacleError",
     "InvalidParameterError",
     "InvalidTargetError",
     "Motion",
     "MotionFileError",
     "Movement",
+    "Obstacle",
     "PoseReference",
     "PostureTask",
     "QPReachError",
     "Reach",
     "ReachWarning",
+    "RelativeFrameTask",
     "Robot",
     "RobotLoadError",
     "SigmaFilter",

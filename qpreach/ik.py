@@ -40,21 +40,35 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import InvalidParameterError, UnknownNameError
+from .constraints import Constraint, ConstraintRows, Contact
+from .exceptions import InvalidParameterError, SolverFailure, UnknownNameError
 from .filter import NO_FILTER, SigmaFilter
 from .limits import JointLimits
 from .qp import Box, Inequalities, Objective
 from .robot import Robot
 from .solvers import check_solver, solve_daqp, solve_qp
 from .spectrum import Spectrum, spectrum
-from .tasks import FrameTask, PostureTask, fraction_per_step
+from .tasks import ROW_TASKS, ComTask, FrameTask, PostureTask, RelativeFrameTask, fraction_per_step
 
-__all__ = ["DEFAULT_NULLSPACE_COST", "DENSE_FILL", "IK", "METRICS", "Step", "StepQP"]
+__all__ = [
+    "DEFAULT_NULLSPACE_COST",
+    "DENSE_FILL",
+    "IK",
+    "METRICS",
+    "POSTURE_SHARE_WITH_ROWS",
+    "Step",
+    "StepQP",
+]
 
 METRICS = ("inertia", "identity")
 
 #: Null-space regulariser ``c_p`` used when no posture task is given (``z = 0``: minimum W-norm steps).
 DEFAULT_NULLSPACE_COST = 1e-2
+#: Share of the posture cost ``c_p`` kept when distance rows enter the QP. An active row couples the null space
+#: to the task rows, so that the posture, which otherwise never trades task accuracy, holds the hand off its
+#: target in proportion to ``c_p`` (experiment 3's B→D ended 1.4 mm short of D, the forearm on the abdomen, with
+#: c_p = 0.01; 0.02 mm with 1e-4): a smaller share approaches the strict priority of the task over the posture.
+POSTURE_SHARE_WITH_ROWS = 1e-2
 
 #: Fill of Pinocchio's sparse Cholesky factor of M (share of the dense triangle) from which the metric stage uses a
 #: dense LAPACK solve instead (``qpreach bench`` measures both; DESIGN.md, "Computing it fast").
@@ -78,12 +92,19 @@ class Step(NamedTuple):
         active: which joints sit on a bound at the solution, shape ``(nv,)`` bool.
         outside: which joints started outside their position range (the step moves them back), ``(nv,)``.
         solver: the qpsolvers backend that solved the QP, or ``"closed_form"`` when no bound was active.
-        status: ``"closed_form"``, ``"optimal"``, or ``"recovering"`` when a joint started outside its range.
+        status: ``"closed_form"``, ``"optimal"``, ``"recovering"`` when a joint started outside its range, or
+            ``"separating"`` when a pair of geometries started closer than its minimum distance (in penetration
+            or not) and the step moves it apart.
         weighted_error: the right-hand side ``e`` of the task rows before the step, shape ``(m,)`` (rows in
             stacking order, in m: costs applied and scaled by each task's fraction ``1 − exp(−k dt)``).
         task_error: the unweighted error of each task before the step, shape ``(len(tasks), 6)``: rows
-            ``[p* − p (m), log3(R* Rᵀ) (rad)]`` in the world frame, in the order of ``IK.tasks``, every component
+            ``[p* − p (m), log3(R* Rᵀ) (rad)]`` in the world frame (a :class:`RelativeFrameTask`'s in its root
+            frame, a :class:`ComTask`'s ``[c* − c, 0, 0, 0]``), in the order of ``IK.tasks``, every component
             (also those of rows a task does not use), without costs or gains.
+        distance: the smallest signed distance (m) at ``q`` of the pairs of the IK's constraints that are within
+            their detection distance; ``inf`` when none is (no constraint, or every pair provably farther).
+        contacts: those pairs, one :class:`~qpreach.constraints.Contact` each (names, distance, witness points,
+            normal, ``active`` when its row binds at the solution).
     """
 
     dq: np.ndarray
@@ -97,6 +118,13 @@ class Step(NamedTuple):
     status: str
     weighted_error: np.ndarray
     task_error: np.ndarray
+    distance: float = math.inf
+    contacts: tuple[Contact, ...] = ()
+
+    @property
+    def active_pairs(self) -> tuple[tuple[str, str], ...]:
+        """The pairs whose distance row binds at the solution (they approach as fast as the damper allows)."""
+        return tuple(c.pair for c in self.contacts if c.active)
 
 
 class StepQP(NamedTuple):
@@ -110,8 +138,8 @@ class StepQP(NamedTuple):
 
 
 class _BoundTask(NamedTuple):
-    task: FrameTask
-    frame_id: int
+    task: FrameTask | RelativeFrameTask | ComTask
+    frame_id: int  # -1: the task computes its own Jacobian (relative frame, centre of mass)
     J_rows: np.ndarray  # view of this task's rows of the stacked J
     e_rows: np.ndarray  # view of this task's entries of the stacked e
     error: np.ndarray  # view of this task's row of the (tasks, 6) unweighted errors
@@ -143,13 +171,16 @@ class IK:
 
     Args:
         robot: from :func:`qpreach.load_robot`.
-        tasks: one or several :class:`FrameTask` (rows are stacked in order: both hands, head, ...).
+        tasks: one or several :class:`FrameTask`, :class:`RelativeFrameTask` or :class:`ComTask` (rows are stacked
+            in order: both hands, head, the centre of mass, ...; the filter sees all of them).
         posture: soft posture task in the W-weighted null space; ``None`` means ``z = 0`` (minimum W-norm).
         filter: the α(σ) filter; ``None`` disables filtering (weighted pseudo-inverse).
         metric: ``"inertia"`` for ``W = M(q)·n/tr M(q)``, ``"identity"`` for ``W = I``.
         solver: qpsolvers backend name (see :func:`qpreach.solvers.installed`); ``None`` picks the default.
         shortcut: skip the solver when the closed-form step satisfies every bound (same optimum).
         solver_options: extra keyword arguments for the backend.
+        constraints: hard constraints beyond the joint limits, e.g. :class:`~qpreach.CollisionAvoidance`: rows
+            ``A dq ≤ b`` of the QP, built for this ``robot``.
     """
 
     def __init__(
@@ -162,15 +193,31 @@ class IK:
         solver: str | None = None,
         shortcut: bool = True,
         solver_options: dict[str, Any] | None = None,
+        constraints: Sequence[Constraint] = (),
     ) -> None:
         if metric not in METRICS:
             raise UnknownNameError("metric", metric, METRICS)
-        tasks = [tasks] if isinstance(tasks, FrameTask) else list(tasks)
+        tasks = [tasks] if isinstance(tasks, ROW_TASKS) else list(tasks)
         if not tasks:
-            raise InvalidParameterError("IK needs at least one FrameTask")
+            raise InvalidParameterError(
+                "IK needs at least one task (FrameTask, RelativeFrameTask or ComTask)"
+            )
         for task in tasks:
-            if not isinstance(task, FrameTask):
-                raise InvalidParameterError(f"IK tasks must be FrameTask objects, got {type(task).__name__}")
+            if not isinstance(task, ROW_TASKS):
+                raise InvalidParameterError(
+                    f"IK tasks must be FrameTask, RelativeFrameTask or ComTask objects, got {type(task).__name__}"
+                )
+        self.constraints = list(constraints)
+        for constraint in self.constraints:
+            if not isinstance(constraint, Constraint):
+                raise InvalidParameterError(
+                    f"IK constraints must be qpreach constraints (CollisionAvoidance), got {type(constraint).__name__}"
+                )
+            if constraint.robot is not robot:
+                raise InvalidParameterError(
+                    f"{type(constraint).__name__} was built for another Robot object than the IK's "
+                    f"({robot.name!r}): build it with the IK's robot"
+                )
         if posture is not None:
             if not isinstance(posture, PostureTask):
                 raise InvalidParameterError(f"posture must be a PostureTask, got {type(posture).__name__}")
@@ -196,7 +243,7 @@ class IK:
             bound.append(
                 _BoundTask(
                     task,
-                    robot.check_moving_frame(task.frame),
+                    self._frame_of(robot, task),
                     self._J[rows],
                     self._e[rows],
                     self._task_error[k],
@@ -237,7 +284,9 @@ class IK:
         """One control step of ``dt`` seconds from configuration ``q`` toward the tasks' targets."""
         # The hot path of every application: each numpy call costs ~0.3-1 µs here, so the stages avoid
         # temporaries and reductions they do not need (see ``qpreach bench``).
-        q, J, c_p, M, scale, spec, dq, lower, upper, rows = self._stages(q, dt)
+        q, J, c_p, M, scale, spec, dq, lower, upper, found = self._stages(q, dt)
+        rows = None if found is None else Inequalities(found.A, found.b)
+        separating = found is not None and bool(found.separating.any())
         # every joint inside its range: the box then contains 0, lower <= 0 <= upper, and the closed form is the
         # optimum when it meets every constraint
         inside = lower.max() <= 0.0 and upper.min() >= 0.0
@@ -248,27 +297,31 @@ class IK:
             and (rows is None or rows.contains(dq))
         ):
             self._last_dq = dq
-            return self._result(q, dq, dt, spec, None, None, "closed_form", "closed_form")
+            status = "separating" if separating else "closed_form"
+            return self._result(q, dq, dt, spec, None, None, "closed_form", status, found)
         if inside:
-            outside, status = None, "optimal"
+            outside, status = None, "separating" if separating else "optimal"
         else:  # the joints outside their range move back, at most at their velocity limit
             outside, status = self.limits.clip_outside(lower, upper, dt), "recovering"
-        objective = self._objective(dq, c_p, M, scale, J, spec)
-        dq, active = self._solve(objective, Box(lower, upper), rows, dq, dt)
-        return self._result(q, dq, dt, spec, active, outside, self.solver, status)
+        objective = self._objective(dq, self._qp_posture_cost(c_p, found), M, scale, J, spec)
+        dq, active, rows = self._solve_rows(objective, Box(lower, upper), rows, dq, dt, found)
+        return self._result(q, dq, dt, spec, active, outside, self.solver, status, found, rows)
 
     def qp(self, q: np.ndarray, dt: float) -> StepQP:
         """The QP a step of ``dt`` from ``q`` would solve, without solving it (and without touching the warm
         start): its objective, box (clipped for joints outside their range), inequality rows, and the closed form."""
-        q, J, c_p, M, scale, spec, x0, lower, upper, rows = self._stages(q, dt)
+        q, J, c_p, M, scale, spec, x0, lower, upper, found = self._stages(q, dt)
         self.limits.clip_outside(lower, upper, dt)
-        return StepQP(self._objective(x0, c_p, M, scale, J, spec), Box(lower, upper), rows, x0)
+        rows = None if found is None else Inequalities(found.A, found.b)
+        objective = self._objective(x0, self._qp_posture_cost(c_p, found), M, scale, J, spec)
+        return StepQP(objective, Box(lower, upper), rows, x0)
 
     # -- stages ---------------------------------------------------------------------------------------------
 
     def _stages(self, q: np.ndarray, dt: float) -> tuple[Any, ...]:
         """The stages up to the closed form and the bounds: ``(q, J, c_p, M, scale, spectrum, x₀, lower, upper,
-        rows)``, ``q`` checked."""
+        found)``, ``q`` checked, ``found`` the constraints' rows (:class:`~qpreach.constraints.ConstraintRows`) or
+        ``None``."""
         if not (
             type(q) is np.ndarray and q.shape == self._q_shape and q.dtype == _F64 and math.isfinite(q @ q)
         ):
@@ -281,7 +334,8 @@ class IK:
         spec = spectrum(J @ WiJt, self._filter, self._threshold, self._zeros_m)
         dq = self._closed_form(J, e, z, WiJt, spec)
         lower, upper, _ = self.limits.box(q, dt)
-        return q, J, c_p, M, scale, spec, dq, lower, upper, self._inequalities(q, dt)
+        found = self._constraint_rows(q, dt, lower, upper) if self.constraints else None
+        return q, J, c_p, M, scale, spec, dq, lower, upper, found
 
     def _task_rows(self, q: np.ndarray, dt: float | None) -> tuple[np.ndarray, np.ndarray]:
         """Stacked weighted Jacobian ``J`` (m×nv) and error ``e`` (m) at ``q`` (one kinematics pass).
@@ -290,15 +344,18 @@ class IK:
         the unweighted 6-vector errors land in ``self._task_error``.
         """
         model, data = self.robot.model, self.robot.data
-        single = len(self._bound) == 1
+        single = len(self._bound) == 1 and self._bound[0].frame_id >= 0
         if not single:  # every joint's Jacobian once, then each frame's
             pin.computeJointJacobians(model, data, q)
         for task, frame_id, J_rows, e_rows, error, select, weight, row_weight in self._bound:
-            if single:  # kinematics and the one frame's Jacobian only (cheaper than every joint's)
-                J6 = pin.computeFrameJacobian(model, data, q, frame_id, _LWA)
+            if frame_id < 0:  # a relative-frame or centre-of-mass task: its own Jacobian and error
+                J6 = task.jacobian(model, data, q, error)
             else:
-                J6 = pin.getFrameJacobian(model, data, frame_id, _LWA)
-            task.error(pin.updateFramePlacement(model, data, frame_id), out=error)
+                if single:  # kinematics and the one frame's Jacobian only (cheaper than every joint's)
+                    J6 = pin.computeFrameJacobian(model, data, q, frame_id, _LWA)
+                else:
+                    J6 = pin.getFrameJacobian(model, data, frame_id, _LWA)
+                task.error(pin.updateFramePlacement(model, data, frame_id), out=error)
             if J6.ndim == 1:  # (6,) when nv = 1: keep it 6×nv
                 J6 = J6.reshape(6, 1)
             np.multiply(weight, J6[select], out=J_rows)
@@ -353,9 +410,29 @@ class IK:
             return z + WiJt @ (U @ (spec.g_inv * (U.T @ (e - J @ z))))
         return z + WiJt @ (U @ (spec.f_inv * (U.T @ e) - spec.g_inv * (U.T @ (J @ z))))
 
-    def _inequalities(self, q: np.ndarray, dt: float) -> Inequalities | None:
-        """General inequality rows ``A dq ≤ b`` beside the box (none yet: the hook for distance constraints)."""
-        return None
+    def _constraint_rows(
+        self, q: np.ndarray, dt: float, lower: np.ndarray, upper: np.ndarray
+    ) -> ConstraintRows | None:
+        """The constraints' rows ``A dq ≤ b`` at ``q`` (stacked, with their contacts), ``None`` when there are none:
+        the step is then exactly the one without constraints."""
+        if len(self.constraints) == 1:
+            return self.constraints[0].evaluate(q, dt, lower, upper)
+        found = [rows for c in self.constraints if (rows := c.evaluate(q, dt, lower, upper)) is not None]
+        if not found:
+            return None
+        if len(found) == 1:
+            return found[0]
+        return ConstraintRows(
+            np.vstack([r.A for r in found]),
+            np.concatenate([r.b for r in found]),
+            tuple(c for r in found for c in r.contacts),
+            np.concatenate([r.separating for r in found]),
+        )
+
+    @staticmethod
+    def _qp_posture_cost(c_p: float, found: ConstraintRows | None) -> float:
+        """The posture cost of the QP: ``c_p``, scaled by :data:`POSTURE_SHARE_WITH_ROWS` with distance rows."""
+        return c_p if found is None else c_p * POSTURE_SHARE_WITH_ROWS
 
     def _objective(
         self,
@@ -408,6 +485,32 @@ class IK:
         tol = 1e-9 * (box.upper - box.lower) + 1e-15
         return dq, (dq - box.lower <= tol) | (box.upper - dq <= tol)
 
+    def _solve_rows(
+        self,
+        objective: Objective,
+        box: Box,
+        rows: Inequalities | None,
+        x0: np.ndarray,
+        dt: float,
+        found: ConstraintRows | None,
+    ) -> tuple[np.ndarray, np.ndarray, Inequalities | None]:
+        """:meth:`_solve`, and the rows the solution met. When pairs start closer than their minimum distance and
+        the QP has no solution that moves them apart as asked, they are asked only not to come closer (``b = 0``,
+        which ``dq = 0`` meets when the box holds it); failing that (a joint outside its range leaves 0 out of the
+        box), the joint limits alone."""
+        attempts = [rows]
+        if found is not None and found.separating.any():
+            attempts += [Inequalities(found.A, np.maximum(found.b, 0.0)), None]
+        for k, attempt in enumerate(attempts):
+            try:
+                dq, active = self._solve(objective, box, attempt, x0, dt)
+            except SolverFailure:
+                if k == len(attempts) - 1:
+                    raise
+                continue
+            return dq, active, attempt
+        raise AssertionError("unreachable")  # the loop returns or raises
+
     def _result(
         self,
         q: np.ndarray,
@@ -418,8 +521,22 @@ class IK:
         outside: np.ndarray | None,
         solver: str,
         status: str,
+        found: ConstraintRows | None = None,
+        rows: Inequalities | None = None,
     ) -> Step:
-        """The :class:`Step` record; ``active`` ``None`` for the closed form (no bound binds there)."""
+        """The :class:`Step` record; ``active`` ``None`` for the closed form (no bound binds there), ``rows`` the
+        inequality rows the solution met (their contacts are active where they bind)."""
+        contacts: tuple[Contact, ...] = ()
+        distance = math.inf
+        if found is not None:
+            binding = np.zeros(len(found.b), dtype=bool)
+            if rows is not None:
+                slack = rows.b - rows.A @ dq
+                binding = (
+                    slack <= 1e-9 * (np.abs(rows.b) + np.abs(rows.A).sum(axis=1) * np.abs(dq).max()) + 1e-12
+                )
+            contacts = tuple(c._replace(active=bool(k)) for c, k in zip(found.contacts, binding, strict=True))
+            distance = min(c.distance for c in contacts)
         return Step(
             dq=dq,
             velocity=dq * (1.0 / dt),
@@ -432,9 +549,26 @@ class IK:
             status=status,
             weighted_error=self._e.copy(),
             task_error=self._task_error.copy(),
+            distance=distance,
+            contacts=contacts,
         )
 
     # -- helpers --------------------------------------------------------------------------------------------
+
+    @staticmethod
+    def _frame_of(robot: Robot, task: FrameTask | RelativeFrameTask | ComTask) -> int:
+        """The frame id of a :class:`FrameTask` (checked to move), -1 for the tasks that compute their own rows
+        (their frames checked here)."""
+        if isinstance(task, FrameTask):
+            return robot.check_moving_frame(task.frame)
+        if isinstance(task, RelativeFrameTask):
+            frame, root = robot.frame_id(task.frame), robot.frame_id(task.root)
+            if robot.model.frames[frame].parentJoint == robot.model.frames[root].parentJoint:
+                raise InvalidParameterError(
+                    f"relative task: {task.frame!r} and {task.root!r} are on one body of robot {robot.name!r}, "
+                    "so their relative pose never changes"
+                )
+        return -1
 
     @staticmethod
     def _check_posture_gain(robot: Robot, gain: float | np.ndarray) -> None:
@@ -460,4 +594,5 @@ class IK:
             "filter": self.filter.as_dict(),
             "metric": self.metric,
             "solver": self.solver,
+            "constraints": [constraint.as_dict() for constraint in self.constraints],
         }

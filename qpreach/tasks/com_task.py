@@ -1,0 +1,101 @@
+"""Centre-of-mass task: bring the whole-body centre of mass to a target position (world, m).
+
+Rows of the step's least-squares objective, like a frame task's position rows (DESIGN.md, "The step"):
+
+    β · J_c dq ≈ f β (c* − c(q))      [m]
+
+with ``c(q)`` the centre of mass and ``J_c = ∂c/∂q`` (3×nv) from Pinocchio's ``jacobianCenterOfMass``, ``β`` the cost
+(dimensionless, scalar or per world axis) and ``f = 1 − exp(−k dt)`` the fraction of the error the gain ``k`` (1/s)
+asks for in one step. The rows stack with the frame tasks' rows, so the α(σ) filter sees their singular values.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from ..exceptions import InvalidParameterError, InvalidTargetError
+from .frame_task import TaskRows, _costs
+from .gain import check_rates
+
+__all__ = ["ComTask"]
+
+
+class ComTask:
+    """Drive the robot's centre of mass toward a target position.
+
+    Args:
+        cost: β ≥ 0, scalar or per world axis (dimensionless: the rows stay in m); zero rows are dropped (e.g.
+            ``[1, 1, 0]`` for the horizontal projection only).
+        gain: k > 0 (1/s); the default ``inf`` asks for the whole error in every step.
+    """
+
+    #: no frame: the task measures the whole body
+    frame = None
+
+    def __init__(self, cost: float | npt.ArrayLike = 1.0, gain: float = math.inf) -> None:
+        self.gain = gain
+        self.cost = _costs(cost, "ComTask cost")
+        index = np.flatnonzero(self.cost > 0.0)
+        if index.size == 0:
+            raise InvalidParameterError("ComTask has no rows: every cost is zero")
+        self.rows = TaskRows(index=index, weight=self.cost[index])
+        self.target: np.ndarray | None = None
+
+    @property
+    def gain(self) -> float:
+        """k > 0 (1/s), ``inf`` for the whole error in every step; assignable (validated)."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, value: float) -> None:
+        rate = check_rates(value, "ComTask gain", zero=False)
+        if not isinstance(rate, float):
+            raise InvalidParameterError(f"ComTask gain must be one number of 1/s, got {value!r}")
+        self._gain = rate
+
+    @property
+    def dim(self) -> int:
+        """Number of rows this task adds to the stacked Jacobian."""
+        return int(self.rows.index.size)
+
+    has_position = True
+    has_orientation = False
+
+    def set_target(self, position: npt.ArrayLike) -> None:
+        """Set the target position of the centre of mass (world frame, m, shape ``(3,)``), validated."""
+        try:
+            target = np.array(position, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidTargetError(f"ComTask target must be 3 numbers (m), got {position!r}") from None
+        if target.shape != (3,) or not np.all(np.isfinite(target)):
+            raise InvalidTargetError(f"ComTask target must be 3 finite numbers (m), got {position!r}")
+        self.target = target
+
+    def measure(self, model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        """The centre of mass at ``q`` (world, m)."""
+        return np.array(pin.centerOfMass(model, data, q, False))
+
+    def jacobian(self, model: pin.Model, data: pin.Data, q: np.ndarray, error: np.ndarray) -> np.ndarray:
+        """``[J_c; 0]`` (6×nv) at ``q``; writes ``[c* − c, 0, 0, 0]`` (m) into ``error`` (6,)."""
+        if self.target is None:
+            raise InvalidTargetError("ComTask has no target: call set_target() first")
+        J = np.zeros((6, model.nv))
+        J[:3] = pin.jacobianCenterOfMass(model, data, q, False)  # also sets data.com[0]
+        np.subtract(self.target, data.com[0], out=error[:3])
+        error[3:] = 0.0
+        return J
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain-data description, for result files (strict JSON: an infinite gain is the string ``"inf"``)."""
+        return {
+            "type": "com",
+            "cost": self.cost.tolist(),
+            "gain_per_s": self.gain if math.isfinite(self.gain) else "inf",
+        }
+
+    def __repr__(self) -> str:
+        return f"ComTask(cost={self.cost.tolist()}, gain={self.gain})"
