@@ -21,8 +21,9 @@ import numpy as np
 import pinocchio as pin
 from tqdm import tqdm
 
+from .constraints import Contact
 from .exceptions import InvalidParameterError, UnknownNameError
-from .ik import IK
+from .ik import IK, Step
 from .motion import Motion, Movement
 from .poses import as_se3, frame_pose
 from .reference import PoseReference, RetimedReference
@@ -87,7 +88,10 @@ def track(
 
     The IK's task targets (and, with ``posture_law="moving"``, its posture reference) are driven while tracking
     runs and restored when it returns (or raises): the caller's tasks end as they started. A task without a
-    target holds the pose it has at ``q0`` while it is not driven.
+    target holds the pose it has at ``q0`` while it is not driven; reaches drive :class:`FrameTask` targets only
+    (a relative-frame or centre-of-mass task holds its target, or its value at ``q0``). With constraints, the
+    motion's ``meta["obstacles"]`` and ``meta["collision"]`` record the obstacles and, per step, the pairs within
+    detection distance (DESIGN.md, "Collision avoidance").
 
     Args:
         ik: the step (its tasks are the frames a reach may drive; tasks not driven hold their target).
@@ -129,7 +133,7 @@ def track(
     release = Release("none") if release is None else release.checked()
     if posture_law not in POSTURE_LAWS:
         raise UnknownNameError("posture law", posture_law, POSTURE_LAWS)
-    tasks = {task.frame: task for task in ik.tasks}
+    tasks = {task.frame: task for task in ik.tasks if isinstance(task, FrameTask)}
     saved = [(task, task.target) for task in ik.tasks]
     moving = posture_law == "moving" and ik.posture is not None
     posture_ref = ik.posture.q_ref if moving else None
@@ -187,6 +191,10 @@ def _track(
     for frame, task in tasks.items():
         if task.target is None:
             task.target = pose(frame, q)
+    for task in ik.tasks:  # relative-frame and centre-of-mass tasks hold their value at q0
+        if task.target is None:
+            task.target = task.measure(robot.model, data, q)
+    contacts = _ContactLog(ik)
     qs[0] = q
     for frame, task in tasks.items():
         targets[frame][0] = task.target.homogeneous
@@ -231,6 +239,7 @@ def _track(
             sigma[k], alpha[k], active[k] = step.sigma, step.alpha, step.active
             solver.append(step.solver)
             status.append(step.status)
+            contacts.add(step)
             k += 1
             qs[k] = q
             for frame, task in tasks.items():  # the reference at this sample, not the step's aim
@@ -260,10 +269,48 @@ def _track(
             "release": release._asdict(),
             "posture_law": posture_law,
             "handovers": handovers,
+            **contacts.meta(),
         },
     )
     motion.use_robot(robot)
     return motion
+
+
+class _ContactLog:
+    """Per step, the pairs within detection distance: ``meta["collision"]``, and the obstacles of the IK's
+    constraints: ``meta["obstacles"]`` (DESIGN.md, "Collision avoidance")."""
+
+    def __init__(self, ik: IK) -> None:
+        self.constraints = [c.as_dict() for c in ik.constraints]
+        self.pairs = [tuple(pair) for c in self.constraints for pair in c.get("pairs", [])]
+        self.index = {pair: k for k, pair in enumerate(self.pairs)}
+        self.distance: list[float | None] = []
+        self.contacts: list[list[list[float]]] = []
+
+    def add(self, step: Step) -> None:
+        if not self.constraints:
+            return
+        self.distance.append(None if math.isinf(step.distance) else round(step.distance, 7))
+        self.contacts.append([self._row(c) for c in step.contacts])
+
+    def _row(self, contact: Contact) -> list[float]:
+        points = np.round(np.concatenate([contact.point_a, contact.point_b]), 7).tolist()
+        return [self.index[contact.pair], round(contact.distance, 7), *points, int(contact.active)]
+
+    def meta(self) -> dict[str, object]:
+        if not self.constraints:
+            return {}
+        return {
+            "obstacles": [o for c in self.constraints for o in c.get("obstacles", [])],
+            "collision": {
+                "pairs": [list(pair) for pair in self.pairs],
+                "min_distance_m": [c.get("min_distance_m") for c in self.constraints],
+                "detection_distance_m": [c.get("detection_distance_m") for c in self.constraints],
+                "distance": self.distance,
+                "contacts": self.contacts,
+                "contact_fields": ["pair", "distance", "ax", "ay", "az", "bx", "by", "bz", "active"],
+            },
+        }
 
 
 def _aim(
@@ -294,7 +341,8 @@ def _plan(r: Reach, ik: IK, tasks: Mapping[str, FrameTask]) -> Reach:
         raise InvalidParameterError(f"reaches must be Reach objects, got {type(r).__name__}")
     goals = {}
     for frame, goal in r.goals.items():
-        frame = ik.tasks[0].frame if frame == "*" else frame
+        if frame == "*":
+            frame = next((task.frame for task in ik.tasks if isinstance(task, FrameTask)), "*")
         if frame not in tasks:
             raise UnknownNameError("task frame", frame, tasks, hint=f"reach {r.label!r} drives no such task")
         goals[frame] = as_se3(goal, f"goal of {frame!r} in reach {r.label!r}")
