@@ -175,6 +175,7 @@ def experiment_entry(result: ExperimentResult) -> dict[str, Any]:
         "task_file": Path(exp.path).name,
         "movements": [_clean(m.metrics) for m in result.movements],
         "limit_violation": limit_violation(result.motion),
+        "clearance": clearance(result),
     }
 
 
@@ -185,6 +186,19 @@ def limit_violation(motion: Motion) -> float:
     bounded = np.isfinite(lo) & np.isfinite(hi)
     q = motion.q[:, bounded]
     return float(max(0.0, np.max(lo[bounded] - q), np.max(q - hi[bounded])))
+
+
+def clearance(result: ExperimentResult) -> float | None:
+    """Smallest signed distance (m) over the motion between the pairs its collision avoidance checks (the task
+    file's obstacles and, with the tuning's self-collision, the body's own capsules), every sample computed by
+    coal; ``None`` when the experiment avoids nothing."""
+    from qpreach.experiment import collision_constraints
+
+    motion = result.motion
+    constraints = collision_constraints(result.experiment, result.tuning, motion.load_robot())
+    if not constraints:
+        return None
+    return float(min(c.distances(q).min() for c in constraints for q in motion.q))
 
 
 def _clean(values: dict[str, Any]) -> dict[str, Any]:
@@ -232,6 +246,14 @@ def checks(report: dict[str, Any]) -> list[dict[str, Any]]:
     )
     crossed = max(e["limit_violation"] for e in report["experiments"])
     add("every movement: joint limits (largest violation, rad)", crossed, crossed <= 1e-9, "<= 1e-9")
+    gaps = [e["clearance"] for e in report["experiments"] if e.get("clearance") is not None]
+    if gaps:
+        add(
+            "every motion: no penetration (smallest distance of the checked pairs, m)",
+            min(gaps),
+            min(gaps) >= 0.0,
+            ">= 0",
+        )
     exp3 = by_name["exp3"]
     for key, name in (("movement_3_1", "3.1"), ("movement_3_2", "3.2")):
         label = exp3["paper"][key].get("movement")

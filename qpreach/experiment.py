@@ -3,8 +3,10 @@
 A task file (see ``tasks/*.toml``) names the robot, its start posture, the driven frame, the kind of task
 (``position``, ``orientation`` or ``pose``), the control rate, the targets (on a planar layout in cm, or in
 world metres; headings about the vertical in degrees) and the sequence of reaches, each starting where the
-last ended. ``tasks/tuning.toml`` holds the one tuning (filter, SE(3) length scale, feedback and posture gains)
-that every experiment shares. :func:`run_experiment` tracks the sequence and measures each movement.
+last ended. A task file may declare obstacles (``[[obstacle]]``: a box, sphere, capsule or cylinder at a world
+position) and a second hand held relative to the driven one (``[relative]``). ``tasks/tuning.toml`` holds the one
+tuning (filter, SE(3) length scale, feedback and posture gains, collision avoidance) that every experiment shares.
+:func:`run_experiment` tracks the sequence and measures each movement.
 """
 
 from __future__ import annotations
@@ -18,26 +20,38 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
 
 from . import metrics
+from .constraints import CollisionAvoidance
+from .constraints.collision import (
+    DEFAULT_DETECTION_DISTANCE,
+    DEFAULT_GAIN,
+    DEFAULT_MIN_DISTANCE,
+    check_parameters,
+)
 from .exceptions import QPReachError, TaskFileError, UnknownNameError
 from .filter import SigmaFilter
 from .ik import IK
 from .motion import Motion, Movement
+from .obstacles import Obstacle
 from .poses import frame_pose
 from .reference import pose_distance, reach_duration
 from .release import Release
 from .robot import Robot, load_robot
-from .tasks import FrameTask, PostureTask
+from .tasks import FrameTask, PostureTask, RelativeFrameTask
 from .tracking import POSTURE_LAWS, Reach, track
 
 __all__ = [
+    "OBSTACLE_SHAPES",
     "TASK_KINDS",
+    "CollisionTuning",
     "Experiment",
     "ExperimentResult",
     "MovementResult",
+    "Relative",
     "Target",
     "Tuning",
     "available_experiments",
@@ -53,25 +67,54 @@ TASK_KINDS = ("position", "orientation", "pose")
 
 #: the keys a tuning file may hold, per table
 TUNING_KEYS = {
-    "": ("filter", "task", "posture", "step", "release"),
+    "": ("filter", "task", "posture", "step", "release", "collision"),
     "filter": ("threshold", "max_damping", "profile"),
     "task": ("length_scale_m_per_rad", "feedback_gain_per_s"),
     "posture": ("gain_per_s", "cost", "law", "joint_gain_per_s"),
     "step": ("metric", "solver"),
     "release": ("mechanism", "hold_gain", "window_s", "min_duration_s"),
+    "collision": ("self_collision", "min_distance_m", "detection_distance_m", "gain_per_s"),
 }
 #: the keys a task file may hold, per table (``paper`` and ``robot_parameters`` are free-form)
 EXPERIMENT_KEYS = {
     "": (
         "name", "title", "paper_section", "robot", "start_posture", "frame", "task", "rate_hz", "settle_max_s",
         "duration_s", "mean_speed_m_s", "min_duration_s", "paper", "layout", "orientation", "targets",
-        "sequence", "robot_parameters",
+        "sequence", "robot_parameters", "obstacle", "relative",
     ),
     "layout": ("origin_m", "x_axis", "y_axis"),
     "orientation": ("reference_heading_deg",),
     "sequence": ("targets", "approach"),
+    "relative": ("frame", "root", "position_cost"),
 }  # fmt: skip
 TARGET_KEYS = ("position_m", "position_cm", "heading_deg")
+#: the shapes a task file's ``[[obstacle]]`` may have, with the size keys (m) each needs
+OBSTACLE_SHAPES = {
+    "box": ("size_m",),
+    "sphere": ("radius_m",),
+    "capsule": ("radius_m", "length_m"),
+    "cylinder": ("radius_m", "length_m"),
+}
+OBSTACLE_KEYS = ("name", "shape", "position_m", "rpy_deg", "size_m", "radius_m", "length_m")
+
+
+class CollisionTuning(NamedTuple):
+    """Collision avoidance of every experiment (``[collision]`` of the tuning; :class:`~qpreach.CollisionAvoidance`):
+    the task file's obstacles are always avoided, the robot's own geometry with ``self_collision``."""
+
+    self_collision: bool = False
+    min_distance: float = DEFAULT_MIN_DISTANCE  # m
+    detection_distance: float = DEFAULT_DETECTION_DISTANCE  # m
+    gain: float = DEFAULT_GAIN  # 1/s
+
+
+class Relative(NamedTuple):
+    """``[relative]`` of a task file: ``frame`` holds the pose it has in ``root`` at the start posture (a
+    :class:`~qpreach.RelativeFrameTask` with the tuning's length scale)."""
+
+    frame: str
+    root: str
+    position_cost: float = 1.0
 
 
 class Tuning(NamedTuple):
@@ -87,6 +130,7 @@ class Tuning(NamedTuple):
     joint_gains: tuple[tuple[str, float], ...] = ()  # (joint-name pattern, posture gain in 1/s)
     release: Release = Release("none")
     posture_law: str = "constant"
+    collision: CollisionTuning = CollisionTuning()
 
     def posture_gains(self, robot: Robot) -> np.ndarray:
         """Posture gain (1/s) of each velocity coordinate of ``robot``: :attr:`posture_gain`, or the gain of the
@@ -111,6 +155,7 @@ class Tuning(NamedTuple):
             "release": self.release._asdict(),
             "metric": self.metric,
             "solver": self.solver,
+            "collision": self.collision._asdict(),
         }
 
 
@@ -146,6 +191,8 @@ class Experiment:
     paper_numbers: dict[str, Any] = field(default_factory=dict)
     #: movement label -> the paper's name for it (``{"C→E": "3.1"}``), from ``[paper.movement_*] movement``
     studied: dict[str, str] = field(default_factory=dict)
+    obstacles: list[Obstacle] = field(default_factory=list)
+    relative: Relative | None = None
     path: str = ""
 
 
@@ -226,8 +273,8 @@ def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
     data = _read_toml(path)
     where = str(path)
     _check_keys(data, TUNING_KEYS, where)
-    flt, task, posture, step, release = (
-        data.get(k, {}) for k in ("filter", "task", "posture", "step", "release")
+    flt, task, posture, step, release, collision = (
+        data.get(k, {}) for k in ("filter", "task", "posture", "step", "release", "collision")
     )
     number = (int, float)
     law = _get(posture, "law", str, where, "constant")
@@ -259,6 +306,14 @@ def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
                 ),
             ).checked(),
             posture_law=law,
+            collision=CollisionTuning(
+                _get(collision, "self_collision", bool, where, False),
+                *check_parameters(
+                    _get(collision, "min_distance_m", number, where, DEFAULT_MIN_DISTANCE),
+                    _get(collision, "detection_distance_m", number, where, DEFAULT_DETECTION_DISTANCE),
+                    _get(collision, "gain_per_s", number, where, DEFAULT_GAIN),
+                ),
+            ),
         )
     except TaskFileError:
         raise
@@ -317,7 +372,78 @@ def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
         robot_parameters=dict(data.get("robot_parameters", {})),
         paper_numbers=paper,
         studied=_studied(paper, sequence, where),
+        obstacles=_obstacles(data, where),
+        relative=_relative(data, where),
         path=str(path),
+    )
+
+
+def _obstacles(data: dict[str, Any], where: str) -> list[Obstacle]:
+    """The ``[[obstacle]]`` tables: ``name``, ``shape`` (:data:`OBSTACLE_SHAPES` with its size keys, m),
+    ``position_m`` (its centre, world) and ``rpy_deg`` (roll, pitch, yaw about the world x, y, z; default 0)."""
+    entries = _get(data, "obstacle", list, where, [])
+    out = []
+    for k, spec in enumerate(entries):
+        if not isinstance(spec, dict):
+            raise TaskFileError(f"{where}: [[obstacle]] {k + 1} must be a table, got {spec!r}")
+        unknown = sorted(set(spec) - set(OBSTACLE_KEYS))
+        if unknown:
+            raise TaskFileError(
+                f"{where}: [[obstacle]] {k + 1} has unknown key {unknown[0]!r}; valid keys: {', '.join(OBSTACLE_KEYS)}"
+            )
+        name = _get(spec, "name", str, where)
+        shape = _get(spec, "shape", str, where)
+        if shape not in OBSTACLE_SHAPES:
+            raise TaskFileError(
+                f"{where}: obstacle {name!r}: shape {shape!r} is not one of {', '.join(OBSTACLE_SHAPES)}"
+            )
+        sizes = [
+            _vector(spec, key, 3 if key == "size_m" else 1, where, name) for key in OBSTACLE_SHAPES[shape]
+        ]
+        if any((size <= 0.0).any() for size in sizes):
+            raise TaskFileError(f"{where}: obstacle {name!r}: sizes must be > 0 m, got {sizes}")
+        geometry = _shape(shape, [float(x) for size in sizes for x in size])
+        position = _vector(spec, "position_m", 3, where, name)
+        rpy = np.radians(_vector(spec, "rpy_deg", 3, where, name, default=[0.0, 0.0, 0.0]))
+        try:
+            out.append(Obstacle(name, geometry, pin.SE3(pin.rpy.rpyToMatrix(rpy), position)))
+        except QPReachError as exc:
+            raise TaskFileError(f"{where}: {exc}") from None
+    return out
+
+
+def _shape(kind: str, sizes: list[float]) -> coal.CollisionGeometry:
+    """The coal geometry of a task file's obstacle (sizes in the order of :data:`OBSTACLE_SHAPES`)."""
+    if kind == "box":
+        return coal.Box(*sizes)
+    if kind == "sphere":
+        return coal.Sphere(sizes[0])
+    return (coal.Capsule if kind == "capsule" else coal.Cylinder)(sizes[0], sizes[1])
+
+
+def _vector(
+    spec: dict[str, Any], key: str, size: int, where: str, name: str, default: list[float] | None = None
+) -> np.ndarray:
+    value = spec.get(key, default)
+    try:
+        vector = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        vector = np.array([np.nan])
+    if value is None or vector.shape != (size,) or not np.all(np.isfinite(vector)):
+        raise TaskFileError(
+            f"{where}: obstacle {name!r}: {key!r} must be {size} finite number(s), got {value!r}"
+        )
+    return vector
+
+
+def _relative(data: dict[str, Any], where: str) -> Relative | None:
+    if "relative" not in data:
+        return None
+    table = _get(data, "relative", dict, where)
+    return Relative(
+        _get(table, "frame", str, where),
+        _get(table, "root", str, where),
+        float(_get(table, "position_cost", (int, float), where, 1.0)),
     )
 
 
@@ -416,8 +542,22 @@ def run_experiment(
     robot = load_robot(exp.robot, **exp.robot_parameters) if robot is None else robot
     q0 = robot.posture(exp.start_posture)
     task = _frame_task(exp, tuning)
+    tasks: list[FrameTask | RelativeFrameTask] = [task]
+    if exp.relative is not None:
+        beta = exp.relative.position_cost
+        tasks.append(
+            RelativeFrameTask(exp.relative.frame, exp.relative.root, beta, beta * tuning.length_scale)
+        )
     posture = PostureTask(robot.q_rest, gain=tuning.posture_gains(robot), cost=tuning.posture_cost)
-    ik = IK(robot, [task], posture=posture, filter=tuning.filter, metric=tuning.metric, solver=tuning.solver)
+    ik = IK(
+        robot,
+        tasks,
+        posture=posture,
+        filter=tuning.filter,
+        metric=tuning.metric,
+        solver=tuning.solver,
+        constraints=collision_constraints(exp, tuning, robot),
+    )
     start = frame_pose(robot, q0, exp.frame)
     motion = track(
         ik,
@@ -443,6 +583,24 @@ def run_experiment(
         for m in motion.movements
     ]
     return ExperimentResult(exp, tuning, motion, results)
+
+
+def collision_constraints(exp: Experiment, tuning: Tuning, robot: Robot) -> list[CollisionAvoidance]:
+    """The experiment's :class:`~qpreach.CollisionAvoidance` (its obstacles, self-collision as the tuning says),
+    or none when there is nothing to avoid."""
+    settings = tuning.collision
+    if not exp.obstacles and not settings.self_collision:
+        return []
+    return [
+        CollisionAvoidance(
+            robot,
+            exp.obstacles,
+            self_collision=settings.self_collision,
+            min_distance=settings.min_distance,
+            detection_distance=settings.detection_distance,
+            gain=settings.gain,
+        )
+    ]
 
 
 def movement_result(motion: Motion, movement: Movement, frame: str, orientation: bool) -> dict[str, Any]:

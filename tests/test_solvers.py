@@ -28,6 +28,8 @@ H-norm: ``‖dq − dq*‖_H ≤ √(2 (f(dq) − f*))``. The README states the 
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -35,7 +37,8 @@ import qpsolvers
 from conftest import fraction, frame_pose, interior_configuration, rate_for, reference_metric, reference_rows
 
 import qpreach as qr
-from qpreach.qp import Inequalities
+from qpreach.constraints import Constraint, ConstraintRows, Contact
+from qpreach.ik import POSTURE_SHARE_WITH_ROWS
 
 ROBOTS = ("panda", "gepetto_human")
 METRICS = ("inertia", "identity")
@@ -222,35 +225,51 @@ def test_closed_form_equals_qp_without_active_bound(free: Problem, solver: str) 
     assert_same_solution(free, through_qp.dq, shortcut.dq, solver)
 
 
-class RowsIK(qr.IK):
-    """The step with one general inequality row ``a·dq ≤ b`` beside the box (the hook of distance constraints)."""
+class OneRow(Constraint):
+    """A constraint of one general inequality row ``a·dq ≤ b`` beside the box (as a distance constraint adds)."""
 
-    def __init__(self, *args, row: tuple[np.ndarray, float], **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        self.row = row
+    def __init__(self, robot: qr.Robot, a: np.ndarray, b: float) -> None:
+        self.robot, self.row = robot, (a, b)
 
-    def _inequalities(self, q: np.ndarray, dt: float) -> Inequalities:
+    def evaluate(self, q: np.ndarray, dt: float, lower: np.ndarray, upper: np.ndarray) -> ConstraintRows:
         a, b = self.row
-        return Inequalities(a[None, :], np.array([b]))
+        contact = Contact(("a", "b"), 0.01, np.zeros(3), np.zeros(3), np.array([0.0, 0.0, 1.0]))
+        return ConstraintRows(a[None, :], np.array([b]), (contact,), np.array([b < 0.0]))
 
 
 @pytest.mark.parametrize("solver", sorted(EXACT & set(qpsolvers.available_solvers)))
 def test_inequality_rows_join_the_box(free: Problem, solver: str) -> None:
     """A row that cuts the closed-form step off sends the step to the backend, whose answer meets the row and is
-    the reference QP's with that row added (quadprog through qpsolvers, built here)."""
+    the reference QP's with that row added (quadprog through qpsolvers, built here), with the posture cost
+    scaled by ``POSTURE_SHARE_WITH_ROWS`` as DESIGN.md says; the row's contact is reported active."""
     p = free
     a = p.solution / np.linalg.norm(p.solution)
     b = 0.5 * float(a @ p.solution)  # halfway along the unconstrained step
-    ik = RowsIK(
-        p.robot, [p.task], posture=p.posture, filter=p.filter, metric=p.metric, solver=solver, row=(a, b)
+    row = OneRow(p.robot, a, b)
+    ik = qr.IK(
+        p.robot,
+        [p.task],
+        posture=p.posture,
+        filter=p.filter,
+        metric=p.metric,
+        solver=solver,
+        constraints=[row],
     )
     step = ik.step(p.q, p.dt)
     assert step.solver == solver
+    share = qr.PostureTask(
+        p.posture.q_ref, gain=p.posture.gain, cost=p.posture.cost * POSTURE_SHARE_WITH_ROWS
+    )
+    scaled = copy.copy(p)
+    scaled.posture = share
+    H, g, *_ = scaled.reference_qp()
     expected = qpsolvers.solve_qp(
-        p.H, p.g, G=a[None, :], h=np.array([b]), lb=p.lower, ub=p.upper, solver="quadprog"
+        H, g, G=a[None, :], h=np.array([b]), lb=p.lower, ub=p.upper, solver="quadprog"
     )
     assert a @ step.dq <= b + 1e-9 * abs(b)
     assert np.abs(step.dq - expected).max() <= DQ_TOL
+    assert step.active_pairs == (("a", "b"),) and step.distance == 0.01
     # a row the closed form meets changes nothing: the solver is skipped
-    ik.row = (a, 2.0 * float(a @ p.solution))
-    assert ik.step(p.q, p.dt).solver == "closed_form"
+    row.row = (a, 2.0 * float(a @ p.solution))
+    skipped = ik.step(p.q, p.dt)
+    assert skipped.solver == "closed_form" and skipped.active_pairs == () and len(skipped.contacts) == 1

@@ -45,7 +45,20 @@ from .base import Constraint, ConstraintRows, Contact
 if TYPE_CHECKING:
     from ..robot import Robot
 
-__all__ = ["DEFAULT_GAIN", "HYSTERESIS", "SEPARATION_SHARE", "CollisionAvoidance"]
+__all__ = [
+    "DEFAULT_DETECTION_DISTANCE",
+    "DEFAULT_GAIN",
+    "DEFAULT_MIN_DISTANCE",
+    "HYSTERESIS",
+    "SEPARATION_SHARE",
+    "CollisionAvoidance",
+    "check_parameters",
+]
+
+#: Default minimum distance d_s (m) every pair keeps.
+DEFAULT_MIN_DISTANCE = 0.005
+#: Default detection distance d_i (m): pairs closer than this get a row.
+DEFAULT_DETECTION_DISTANCE = 0.05
 
 #: Default damper rate k (1/s): at the default detection distance a pair may approach at
 #: k (d_i − d_s) = 0.45 m/s (ξ of Faverjon & Tournassoud), about a brisk hand speed, slowing as it closes in.
@@ -102,21 +115,13 @@ class CollisionAvoidance(Constraint):
         obstacles: Iterable[Obstacle] = (),
         self_collision: bool = True,
         pairs: Sequence[tuple[str, str]] | None = None,
-        min_distance: float = 0.005,
-        detection_distance: float = 0.05,
+        min_distance: float = DEFAULT_MIN_DISTANCE,
+        detection_distance: float = DEFAULT_DETECTION_DISTANCE,
         gain: float = DEFAULT_GAIN,
     ) -> None:
-        self.min_distance = _distance(min_distance, "min_distance")
-        self.detection_distance = _distance(detection_distance, "detection_distance")
-        if self.detection_distance <= self.min_distance:
-            raise InvalidParameterError(
-                f"detection_distance ({detection_distance!r} m) must be greater than min_distance "
-                f"({min_distance!r} m)"
-            )
-        rate = check_rates(gain, "collision gain", zero=False)
-        if not isinstance(rate, float):
-            raise InvalidParameterError(f"collision gain must be one number of 1/s, got {gain!r}")
-        self.gain = rate
+        self.min_distance, self.detection_distance, self.gain = check_parameters(
+            min_distance, detection_distance, gain
+        )
         self.robot = robot
         self.self_collision = bool(self_collision)
         self.obstacles = tuple(obstacles)
@@ -434,6 +439,22 @@ class CollisionAvoidance(Constraint):
             f"{[o.name for o in self.obstacles]}, min_distance={self.min_distance}, "
             f"detection_distance={self.detection_distance}, gain={self.gain})"
         )
+
+
+def check_parameters(
+    min_distance: object, detection_distance: object, gain: object
+) -> tuple[float, float, float]:
+    """``(d_s, d_i, k)`` as floats if ``0 ≤ d_s < d_i`` are finite metres and ``0 < k ≤ ∞`` (1/s), else
+    :class:`InvalidParameterError` naming the parameter."""
+    d_s, d_i = _distance(min_distance, "min_distance"), _distance(detection_distance, "detection_distance")
+    if d_i <= d_s:
+        raise InvalidParameterError(
+            f"detection_distance ({detection_distance!r} m) must be greater than min_distance ({min_distance!r} m)"
+        )
+    rate = check_rates(gain, "collision gain", zero=False)
+    if not isinstance(rate, float):
+        raise InvalidParameterError(f"collision gain must be one number of 1/s, got {gain!r}")
+    return d_s, d_i, rate
 
 
 def _distance(value: object, name: str) -> float:
