@@ -53,6 +53,10 @@ if TYPE_CHECKING:  # imported for real inside run(), so that `qpreach --help` st
 
 #: the libraries timed, in table order
 LIBRARIES = ("qpreach", "qpreach-qp", "mink", "pink")
+#: the libraries of the collision scenes: each without and with the scene's collision avoidance
+COLLISION_LIBRARIES = ("qpreach", "qpreach-collision", "mink", "mink-collision")
+#: the scene whose robot the collision scenes run on (its capsules are shapes MuJoCo has too)
+COLLISION_SCENE = "human23"
 #: the scene on which every backend is timed (its QP path runs at every step)
 BACKENDS_SCENE = "human23-limit"
 #: scenes of the DOF-scaling figure
@@ -78,6 +82,16 @@ PER_STEP = {
         "Configuration.update (mj_kinematics, mj_comPos); FrameTask: mj_jacBody, SE3 rminus and jlog (C "
         "extension); PostureTask; H = W^T W + damping I; ConfigurationLimit (gain 1) and VelocityLimit as "
         "G dq <= h (4n dense rows); qpsolvers; mj_integratePos"
+    ),
+    "qpreach-collision": (
+        "as qpreach, with CollisionAvoidance: while a Lipschitz bound proves every pair beyond the detection "
+        "distance, a few vector operations; else joint Jacobians, geometry placements, coal distances of the "
+        "pairs near detection (all pairs when the bound runs out), one row per pair within it"
+    ),
+    "mink-collision": (
+        "as mink, with CollisionAvoidanceLimit on the same pairs of the same shapes (MuJoCo geoms): "
+        "bounding-sphere broadphase, mj_geomDistance and two mj_jac per pair within detection distance, a row "
+        "for every pair (h = inf beyond it)"
     ),
 }
 
@@ -186,6 +200,12 @@ def run(args: argparse.Namespace) -> int:
         cells = [("scenes", built[name], main_solver) for name in scene_names]
         if len(solvers) > 1:
             cells += [("backends", built[BACKENDS_SCENE], solver) for solver in solvers]
+        # the collision scenes: the human's capsules, with and without pairs within detection distance
+        collision: dict[int, Any] = {}
+        if COLLISION_SCENE in scene_names:
+            for name, constraint in scenes.collision_scenes(built[COLLISION_SCENE].robot).items():
+                collision[len(cells)] = (name, constraint)
+                cells.append(("collisions", built[COLLISION_SCENE], main_solver))
         total = args.repeats * len(cells) * n + (len(exp3.timeline.targets) if exp3 is not None else 0)
         runs: list[list[dict[str, Any]]] = [[] for _ in cells]
         trajectory = None
@@ -199,9 +219,20 @@ def run(args: argparse.Namespace) -> int:
                         scene.robot, scene.q0, scene.frame, n, dt, scene.duration
                     )
                     spec = spec_of(scene.q_ref, scene.frame)
+                    libraries = LIBRARIES
+                    if i in collision:
+                        spec, libraries = spec._replace(collision=collision[i][1]), COLLISION_LIBRARIES
                     runs[i].append(
                         _time_libraries(
-                            scene.robot, spec, solver, scene.q0, timeline.targets, dt, bar, args.warmup
+                            scene.robot,
+                            spec,
+                            solver,
+                            scene.q0,
+                            timeline.targets,
+                            dt,
+                            bar,
+                            args.warmup,
+                            libraries=libraries,
                         )
                     )
             if exp3 is not None:
@@ -224,7 +255,14 @@ def run(args: argparse.Namespace) -> int:
     ]
     rows = [row for (table, *_), row in zip(cells, summaries, strict=True) if table == "scenes"]
     backends = [row for (table, *_), row in zip(cells, summaries, strict=True) if table == "backends"]
+    collisions = [
+        {**row, "scene": collision[i][0], "pairs": len(collision[i][1].pairs)}
+        for i, row in enumerate(summaries)
+        if i in collision
+    ]
     print(_table(rows, "scene"))
+    if collisions:
+        print(_collision_table(collisions))
     if backends:
         print(f"\nevery backend on {BACKENDS_SCENE}:")
         print(_table(backends, "solver"))
@@ -247,6 +285,7 @@ def run(args: argparse.Namespace) -> int:
         },
         "steps": rows,
         "backends": {"scene": BACKENDS_SCENE, "rows": backends},
+        "collisions": collisions,
     }
     if out is not None and trajectory is not None and exp3 is not None:
         figure = _plot_trajectory(out / "trajectory.png", trajectory, exp3, main_solver)
@@ -313,6 +352,36 @@ def _markdown(report: dict[str, Any], relative_to: Path) -> str:
             "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         lines += [_markdown_row(row, row["solver"]) for row in backends]
+    if report.get("collisions"):
+        lines += [
+            "",
+            f"Collision avoidance on {COLLISION_SCENE} (the same shuttle, {report['collisions'][0]['solver']}): each "
+            "library without and with it; qpreach's `CollisionAvoidance` and mink's `CollisionAvoidanceLimit` on "
+            "the same pairs of the same capsules and box, the same minimum and detection distances and gain. "
+            "*far*: the table 0.30 m lower and no self-collision, no pair within detection distance; *active*: "
+            "the experiments' table under the forearms and self-collision.",
+            "",
+            "| scene (pairs) | qpreach | qpreach + collisions | mink | mink + collisions | rows per step | closed form "
+            "| cost of the constraint (qpreach) | qpreach/mink, with collisions |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for row in report["collisions"]:
+            libs, r = row["libraries"], row["ratios"]
+            cells = [
+                f"{libs[n]['median_us']:.0f} ({libs[n]['p95_us']:.0f})"
+                if "median_us" in libs[n]
+                else "failed"
+                for n in COLLISION_LIBRARIES
+            ]
+            ours = libs["qpreach-collision"]
+            ratios = [
+                f"{r[k]:.2f}" if r[k] is not None else "–"
+                for k in ("qpreach-collision/qpreach", "qpreach-collision/mink-collision")
+            ]
+            lines.append(
+                f"| {row['scene']} ({row['pairs']}) | {' | '.join(cells)} | {ours.get('rows_per_step', 0):.1f} | "
+                f"{100 * ours.get('closed_form_fraction', 0):.0f} % | {' | '.join(ratios)} |"
+            )
     for key in ("trajectory", "dof_scaling"):
         if key in report:
             figure = Path(report[key]["figure"])
@@ -353,6 +422,7 @@ def _time_libraries(
     bar: tqdm,
     warmup: int,
     paths: str | None = None,
+    libraries: tuple[str, ...] = LIBRARIES,
 ) -> dict[str, Any]:
     """Step every library along ``targets``, round-robin by blocks of :data:`BLOCK` steps.
 
@@ -368,15 +438,16 @@ def _time_libraries(
         _warm(robot, spec, solver, q0, targets[:20], dt)
     steppers: dict[str, Any] = {}
     failures: dict[str, str] = {}
-    for name in LIBRARIES:
+    for name in libraries:
         try:
             steppers[name] = peers.make_stepper(name, robot, spec, solver, q0)
         except Exception as exc:  # a peer that cannot set the problem up is reported, not fatal
             failures[name] = f"{type(exc).__name__}: {exc}"
     n = len(targets)
-    times = {name: np.full(n, np.nan) for name in LIBRARIES}
-    closed_form = {name: np.zeros(n, dtype=bool) for name in ("qpreach", "qpreach-qp")}
-    visited = {name: np.full((n, robot.nq), np.nan) for name in LIBRARIES} if paths else None
+    times = {name: np.full(n, np.nan) for name in libraries}
+    closed_form = {name: np.zeros(n, dtype=bool) for name in libraries if name.startswith("qpreach")}
+    rows = {name: np.zeros(n, dtype=int) for name in closed_form}
+    visited = {name: np.full((n, robot.nq), np.nan) for name in libraries} if paths else None
     order = list(steppers)
     clock = time.perf_counter_ns
     gc_was_enabled = gc.isenabled()
@@ -399,6 +470,7 @@ def _time_libraries(
                     times[name][k] = (stop - start) * 1e-3
                     if name in closed_form:
                         closed_form[name][k] = stepper.last.solver == "closed_form"
+                        rows[name][k] = len(stepper.last.contacts)
                     if visited is not None:
                         visited[name][k] = stepper.q
             bar.update(min(first + BLOCK, n) - first)
@@ -406,7 +478,7 @@ def _time_libraries(
         gc.collect()
         if gc_was_enabled:
             gc.enable()
-    result: dict[str, Any] = {"times": times, "closed_form": closed_form, "failures": failures}
+    result: dict[str, Any] = {"times": times, "closed_form": closed_form, "rows": rows, "failures": failures}
     if visited is not None:  # hand paths after the timing, so that no kinematics runs between the steps
         result["paths"] = {
             name: np.array(
@@ -432,7 +504,7 @@ def _summarise(runs: list[dict[str, Any]], warmup: int) -> dict[str, Any]:
 
     qp_steps = ~np.concatenate([run["closed_form"]["qpreach"][warmup:] for run in runs])
     stats: dict[str, Any] = {}
-    for name in LIBRARIES:
+    for name in runs[0]["times"]:
         samples = [run["times"][name][warmup:] for run in runs]
         pooled = np.concatenate(samples)
         done = np.isfinite(pooled)
@@ -455,6 +527,12 @@ def _summarise(runs: list[dict[str, Any]], warmup: int) -> dict[str, Any]:
                 closed = done & ~qp_steps
                 entry["closed_form_fraction"] = float(closed.sum() / done.sum())
                 entry["closed_form_median_us"] = float(np.median(pooled[closed])) if closed.any() else None
+            elif name == "qpreach-collision":  # its own closed-form share, and its rows
+                closed = np.concatenate([run["closed_form"][name][warmup:] for run in runs])
+                rows = np.concatenate([run["rows"][name][warmup:] for run in runs])
+                entry["closed_form_fraction"] = float(closed[done].mean())
+                entry["rows_per_step"] = float(rows[done].mean())
+                entry["steps_with_rows"] = float((rows[done] > 0).mean())
         stats[name] = entry
     return {"libraries": stats, "ratios": _ratios(stats)}
 
@@ -480,6 +558,14 @@ def _ratios(stats: dict[str, dict[str, Any]]) -> dict[str, float | None]:
         return None if a is None or b is None else a / b
 
     out: dict[str, float | None] = {}
+    if "qpreach-collision" in stats:  # a collision scene: the cost of the constraint, and the peer with it
+        for ours, peer in (
+            ("qpreach-collision", "qpreach"),
+            ("qpreach-collision", "mink-collision"),
+            ("mink-collision", "mink"),
+        ):
+            out[f"{ours}/{peer}"] = ratio(stats[ours].get("median_us"), stats[peer].get("median_us"))
+        return out
     for peer in ("mink", "pink"):
         theirs = stats[peer]
         out[f"qpreach/{peer}"] = ratio(stats["qpreach"].get("median_us"), theirs.get("median_us"))
@@ -525,6 +611,29 @@ def _table(rows: list[dict[str, Any]], label: str) -> str:
     ]
     if failures:
         lines += ["failures:", *failures]
+    return "\n".join(lines)
+
+
+def _collision_table(rows: list[dict[str, Any]]) -> str:
+    """The collision scenes: each library without and with collision avoidance, what the constraint costs."""
+    head = f"{'collision scene':16s}{'pairs':>6s} {'solver':9s}" + "".join(
+        f"{name + ' med/p95 µs':>26s}" for name in COLLISION_LIBRARIES
+    )
+    lines = [head + f"{'rows/step':>10s}{'closed':>8s}{'cost':>7s}{'vs mink':>9s}"]
+    for row in rows:
+        libs, r = row["libraries"], row["ratios"]
+        cells = [
+            f"{_fmt(libs[n].get('median_us'), 16)}/{_fmt(libs[n].get('p95_us'), 8)} " if "median_us" in libs[n]
+            else f"{'failed':>26s}"
+            for n in COLLISION_LIBRARIES
+        ]  # fmt: skip
+        ours = libs["qpreach-collision"]
+        lines.append(
+            f"{row['scene']:16s}{row['pairs']:6d} {row['solver']:9s}"
+            + "".join(cells)
+            + f"{_fmt(ours.get('rows_per_step'), 10)}{_fmt(100 * ours.get('closed_form_fraction', math.nan), 7, 0)}%"
+            + f"{_fmt(r['qpreach-collision/qpreach'], 7, 2)}{_fmt(r['qpreach-collision/mink-collision'], 9, 2)}"
+        )
     return "\n".join(lines)
 
 

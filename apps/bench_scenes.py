@@ -9,6 +9,9 @@ therefore starts away from its target, as in use, and never at convergence.
   :data:`SHUTTLE_DURATION`, for as many steps as asked.
 - :data:`SCENES` / :func:`build_scene`: what the table times, the shuttle on a robot, some with bounds active the
   whole time (a joint held on its limit by the posture pulling past it, velocity saturation, the panda).
+- :func:`collision_scenes`: the human's collision avoidance on the shuttle, with pairs within detection distance at
+  every step (the table of the experiments under the forearms, the body's own capsules) or with none (a table
+  :data:`FAR_DROP` lower, no self-collision).
 - :func:`exp3_targets`: the paper's experiment 3 sequence E ⇒ B ⇒ D ⇒ F ⇒ C ⇒ E ⇒ A ⇒ F from the task file
   ``tasks/exp3.toml`` (targets, durations) and the shipped tuning, through :func:`qpreach.experiment.build_reaches`.
 """
@@ -44,6 +47,8 @@ LIMIT_JOINT = "left_elbow_flexion"
 LIMIT_PULL = 0.3
 #: duration (s) of each reach of a "-fast" scene: the same shuttle, fast enough to saturate joint velocities
 FAST_DURATION = 0.1
+#: how much lower (m) the table of the collision scene without any pair within detection distance is
+FAR_DROP = 0.30
 
 #: packages whose versions describe a run
 VERSIONS = (
@@ -142,6 +147,23 @@ def build_scene(name: str, chain_folder: str | os.PathLike[str]) -> Scene:
         q_ref = q0.copy()
         q_ref[joint] += LIMIT_PULL
     return Scene(name, robot, q0, q_ref, robot.end_effector, duration, note)
+
+
+def collision_scenes(robot: qr.Robot) -> dict[str, qr.CollisionAvoidance]:
+    """The collision scenes of ``robot`` (the human): ``"active"`` — the table of ``tasks/test1.toml`` (under the
+    forearms of ``rest``) and self-collision, pairs within detection distance at every step; ``"far"`` — that
+    table :data:`FAR_DROP` lower and no self-collision, no pair within detection distance."""
+    from qpreach.experiment import load_experiment
+
+    (table,) = load_experiment("test1").obstacles
+    placement = pin.SE3(
+        table.placement.rotation, table.placement.translation - np.array([0.0, 0.0, FAR_DROP])
+    )
+    lowered = qr.Obstacle(table.name, table.shape, placement)
+    return {
+        "active": qr.CollisionAvoidance(robot, [table], self_collision=True),
+        "far": qr.CollisionAvoidance(robot, [lowered], self_collision=False),
+    }
 
 
 class Exp3(NamedTuple):

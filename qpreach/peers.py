@@ -20,6 +20,11 @@ qpsolvers backend:
   (visuals and collisions stripped, fixed links kept as bodies so the hand frame exists). The same costs as
   pink; ``ConfigurationLimit(gain=1)`` and ``VelocityLimit`` with the robot's velocity limits, as ``G dq ≤ h``.
 
+With collisions (``StepSpec.collision``, a :class:`~qpreach.CollisionAvoidance`), qpreach gets it as a constraint and
+mink its ``CollisionAvoidanceLimit`` on the same pairs of the same shapes (:func:`mujoco_collision_model`: coal's
+capsules, spheres, boxes and cylinders as MuJoCo geoms at the same placements), the same minimum and detection
+distances and the gain ``1 − exp(−k dt)``; pink's self-collision barrier is another formulation and is not run.
+
 A step of each returns the displacement ``dq`` in Pinocchio's tangent order (MuJoCo orders joints by its own
 tree traversal: :func:`joint_permutation`) and advances the stepper's own configuration.
 """
@@ -31,6 +36,7 @@ import warnings
 import xml.etree.ElementTree as ET
 from typing import Any, NamedTuple
 
+import coal
 import mink
 import mujoco
 import numpy as np
@@ -52,6 +58,7 @@ __all__ = [
     "joint_permutation",
     "kinematic_urdf",
     "make_stepper",
+    "mujoco_collision_model",
     "mujoco_model",
 ]
 
@@ -74,6 +81,7 @@ class StepSpec(NamedTuple):
         max_damping: filter λ_max of qpreach.
         metric: ``"inertia"`` or ``"identity"`` (qpreach only; pink and mink have no metric).
         damping: Tikhonov damping of pink and mink.
+        collision: a :class:`~qpreach.CollisionAvoidance` on the robot (qpreach and mink only), or ``None``.
     """
 
     frame: str
@@ -87,6 +95,7 @@ class StepSpec(NamedTuple):
     max_damping: float = 0.05
     metric: str = "inertia"
     damping: float = PEER_DAMPING
+    collision: Any = None
 
 
 def _options(solver: str) -> dict[str, Any]:
@@ -112,6 +121,7 @@ class QPReachStepper:
             metric=spec.metric,
             solver=solver,
             shortcut=shortcut,
+            constraints=[] if spec.collision is None else [spec.collision],
         )
         self.q = np.array(q0, dtype=float)
         self.last: qr.Step | None = None
@@ -144,6 +154,9 @@ class _PeerStepper:
             self.task.gain = float(fraction_per_step(float(self.rates[0]), dt))
             if self.posture is not None:
                 self.posture.gain = float(fraction_per_step(float(self.rates[1]), dt))
+            collision = getattr(self, "collision", None)
+            if collision is not None:
+                collision.gain = float(fraction_per_step(float(self.rates[2]), dt))
             self.dt = dt
 
     def _velocity(self, solve_ik: Any, configuration: Any, dt: float, **extra: Any) -> np.ndarray:
@@ -170,6 +183,11 @@ class PinkStepper(_PeerStepper):
     library = "pink"
 
     def __init__(self, robot: qr.Robot, spec: StepSpec, solver: str, q0: np.ndarray):
+        if spec.collision is not None:
+            raise qr.InvalidParameterError(
+                "pink has no velocity-damper collision limit (its self-collision barrier is another "
+                "formulation): the collision scenes compare qpreach with mink only"
+            )
         model = pin.Model(robot.model)  # pink caches its limits on the model object: keep ours clean
         self.configuration = pink.Configuration(model, model.createData(), np.array(q0, dtype=float))
         self.task = pink.FrameTask(
@@ -242,6 +260,48 @@ def mujoco_model(robot: qr.Robot) -> mujoco.MjModel:
         raise RobotLoadError(f"MuJoCo cannot compile the URDF of {robot.name!r}: {exc}") from None
 
 
+def mujoco_collision_model(robot: qr.Robot, collision: Any) -> mujoco.MjModel:
+    """The MuJoCo model of ``robot`` with the geometry of ``collision`` (a :class:`~qpreach.CollisionAvoidance`) as
+    geoms of the same names: each robot geometry on the body of its Pinocchio parent frame, each obstacle in the
+    world, at the same placement; capsules, spheres, boxes and cylinders (coal's and MuJoCo's shapes agree)."""
+    try:
+        spec = mujoco.MjSpec.from_string(kinematic_urdf(robot.urdf))
+    except ValueError as exc:
+        raise RobotLoadError(f"MuJoCo cannot compile the URDF of {robot.name!r}: {exc}") from None
+    obstacles = {o.name for o in collision.obstacles}
+    for obj in collision.geometry.geometryObjects:
+        if obj.name in obstacles:
+            body, placement = spec.worldbody, obj.placement
+        else:
+            frame = robot.model.frames[obj.parentFrame]
+            body, placement = spec.body(frame.name), frame.placement.inverse() * obj.placement
+        shape = obj.geometry
+        if isinstance(shape, coal.Capsule):
+            kind, size = mujoco.mjtGeom.mjGEOM_CAPSULE, [shape.radius, shape.halfLength, 0.0]
+        elif isinstance(shape, coal.Cylinder):
+            kind, size = mujoco.mjtGeom.mjGEOM_CYLINDER, [shape.radius, shape.halfLength, 0.0]
+        elif isinstance(shape, coal.Sphere):
+            kind, size = mujoco.mjtGeom.mjGEOM_SPHERE, [shape.radius, 0.0, 0.0]
+        elif isinstance(shape, coal.Box):
+            kind, size = mujoco.mjtGeom.mjGEOM_BOX, list(np.asarray(shape.halfSide))
+        else:
+            raise RobotLoadError(
+                f"geometry {obj.name!r} is a {type(shape).__name__}: the MuJoCo comparison takes capsules, spheres, "
+                "boxes and cylinders"
+            )
+        quaternion = pin.Quaternion(placement.rotation)
+        body.add_geom(
+            name=obj.name,
+            type=kind,
+            size=size,
+            pos=placement.translation,
+            quat=[quaternion.w, quaternion.x, quaternion.y, quaternion.z],
+            contype=1,
+            conaffinity=1,
+        )
+    return spec.compile()
+
+
 def joint_permutation(robot: qr.Robot, model: mujoco.MjModel) -> np.ndarray:
     """``perm`` with ``q_mujoco = q_pinocchio[perm]`` (1-DOF joints matched by name; same for velocities)."""
     if robot.nq != robot.nv or model.nq != model.nv or model.nv != robot.nv:
@@ -261,7 +321,9 @@ class MinkStepper(_PeerStepper):
     library = "mink"
 
     def __init__(self, robot: qr.Robot, spec: StepSpec, solver: str, q0: np.ndarray):
-        model = mujoco_model(robot)
+        model = (
+            mujoco_model(robot) if spec.collision is None else mujoco_collision_model(robot, spec.collision)
+        )
         self.perm = joint_permutation(robot, model)
         self.inverse = np.argsort(self.perm)
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, spec.frame) < 0:
@@ -282,6 +344,16 @@ class MinkStepper(_PeerStepper):
             for k in range(model.njnt)
         }
         self.limits = [mink.ConfigurationLimit(model, gain=1.0), mink.VelocityLimit(model, velocities)]
+        self.collision = None
+        if spec.collision is not None:
+            self.collision = mink.CollisionAvoidanceLimit(
+                model,
+                [([a], [b]) for a, b in spec.collision.pairs],
+                minimum_distance_from_collisions=spec.collision.min_distance,
+                collision_detection_distance=spec.collision.detection_distance,
+            )
+            self.limits.append(self.collision)
+            self.rates = (*self.rates, spec.collision.gain)
         self.solver, self.damping, self.options = solver, spec.damping, _options(solver)
         self.q_mj = np.asarray(q0, dtype=float)[self.perm]
         self.world = self._world_offset(robot, q0)
@@ -322,11 +394,18 @@ def make_stepper(
     library: str, robot: qr.Robot, spec: StepSpec, solver: str, q0: np.ndarray
 ) -> QPReachStepper | PinkStepper | MinkStepper:
     """A stepper by name: ``"qpreach"`` (closed-form shortcut on), ``"qpreach-qp"`` (always the QP),
-    ``"pink"`` or ``"mink"``."""
-    if library == "qpreach":
-        return QPReachStepper(robot, spec, solver, q0, shortcut=True)
-    if library == "qpreach-qp":
-        return QPReachStepper(robot, spec, solver, q0, shortcut=False)
-    if library not in STEPPERS:
-        raise qr.UnknownNameError("library", library, ["qpreach", "qpreach-qp", *STEPPERS])
+    ``"pink"`` or ``"mink"``, without ``spec.collision``; ``"qpreach-collision"`` and ``"mink-collision"`` with it."""
+    names = ["qpreach", "qpreach-qp", "qpreach-collision", "mink-collision", *STEPPERS]
+    if library not in names:
+        raise qr.UnknownNameError("library", library, names)
+    if library.endswith("-collision"):
+        if spec.collision is None:
+            raise qr.InvalidParameterError(
+                f"stepper {library!r} needs a StepSpec with a collision constraint"
+            )
+        library = library.removesuffix("-collision")
+    else:
+        spec = spec._replace(collision=None)
+    if library in ("qpreach", "qpreach-qp"):
+        return QPReachStepper(robot, spec, solver, q0, shortcut=library == "qpreach")
     return STEPPERS[library](robot, spec, solver, q0)

@@ -71,3 +71,33 @@ def reference_metric(robot: qr.Robot, q: np.ndarray, metric: str) -> np.ndarray:
     M = pin.crba(robot.model, robot.model.createData(), q)
     M = np.triu(M) + np.triu(M, 1).T
     return M * robot.nv / np.trace(M)
+
+
+def reference_objective(
+    robot: qr.Robot,
+    q: np.ndarray,
+    J: np.ndarray,
+    e: np.ndarray,
+    W: np.ndarray,
+    flt: qr.SigmaFilter,
+    posture: qr.PostureTask,
+    dt: float,
+    posture_cost: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """H, g, the box and σ of the step's QP from DESIGN.md's formulas, with the *full* SVD ``J L⁻ᵀ = U Σ Ṽᵀ``:
+    ``H = JᵀJ + L Ṽ_m A² Ṽ_mᵀ Lᵀ + c_p N``, ``g = −Jᵀe − c_p N z``, ``N = L Ṽ_⊥ Ṽ_⊥ᵀ Lᵀ`` (``c_p`` the posture's
+    cost unless ``posture_cost`` is given), ``max(q_min − q, −v dt) ≤ dq ≤ min(q_max − q, v dt)``."""
+    model = robot.model
+    L = np.linalg.cholesky(W)
+    _, sigma, Vt = np.linalg.svd(np.linalg.solve(L, J.T).T)
+    m = J.shape[0]
+    Vm, Vn = Vt[:m].T, Vt[m:].T
+    N = L @ Vn @ Vn.T @ L.T
+    z = fraction(posture.gain, dt) * pin.difference(model, q, posture.q_ref)
+    c_p = posture.cost if posture_cost is None else posture_cost
+    H = J.T @ J + L @ Vm @ np.diag(flt.alpha_squared(sigma)) @ Vm.T @ L.T + c_p * N
+    g = -J.T @ e - c_p * N @ z
+    vdt = robot.velocity_limit * dt
+    lower = np.maximum(model.lowerPositionLimit - q, -vdt)
+    upper = np.minimum(model.upperPositionLimit - q, vdt)
+    return 0.5 * (H + H.T), g, lower, upper, sigma

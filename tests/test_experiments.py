@@ -236,3 +236,69 @@ def test_test2_with_the_hand_over_does_not_depend_on_the_rate(results):
             m.metrics["dimensionless_jerk"] <= MAX_JERK and m.metrics["max_speed_change"] <= MAX_SPEED_CHANGE
         )
     assert max(values) - min(values) < 0.5
+
+
+def test_the_table_of_test1_and_exp3_lies_under_every_target_and_the_rest_forearms():
+    """Both task files declare one table; every target lies over its top (inside its outline, above it) and the
+    forearms of ``rest`` lie just above it (within the detection distance, outside the minimum distance)."""
+    tables = [load_experiment(name).obstacles for name in ("test1", "exp3")]
+    assert [len(t) for t in tables] == [1, 1]
+    (a,), (b,) = tables
+    assert a.as_dict() == b.as_dict() and a.as_dict()["shape"] == "box"
+    half = np.array(a.as_dict()["size"]) / 2
+    top = a.placement.translation[2] + half[2]
+    for name in ("test1", "exp3"):
+        for target in load_experiment(name).targets.values():
+            local = a.placement.actInv(target.position)
+            assert np.all(np.abs(local[:2]) < half[:2]) and target.position[2] > top + 0.05, (name, target)
+    robot = qr.load_robot("human23")
+    avoid = qr.CollisionAvoidance(robot, [a], self_collision=False)
+    at_rest = dict(zip(avoid.pairs, avoid.distances(robot.q_rest), strict=True))
+    for side in ("right", "left"):
+        assert avoid.min_distance < at_rest[f"{side}_forearm", "table"] < 0.01
+
+
+def test_task_file_obstacles_relative_hand_and_collision_tuning(tmp_path):
+    head = (
+        'name = "x"\nrobot = "human23"\nframe = "right_hand"\ntask = "pose"\nrate_hz = 50\nduration_s = 1.0\n'
+        '[targets]\nA = { position_m = [0.3, -0.2, 0.3] }\n[sequence]\ntargets = ["A"]\n'
+    )
+    path = tmp_path / "x.toml"
+    path.write_text(
+        head + '[relative]\nframe = "left_hand"\nroot = "right_hand"\n'
+        '[[obstacle]]\nname = "shelf"\nshape = "box"\nsize_m = [0.3, 0.8, 0.02]\nposition_m = [0.5, 0, 0.45]\n'
+        'rpy_deg = [0, 0, 90]\n[[obstacle]]\nname = "post"\nshape = "capsule"\nradius_m = 0.02\nlength_m = 0.5\n'
+        "position_m = [0.6, 0.3, 0.2]\n"
+    )
+    exp = load_experiment(path)
+    assert exp.relative == ("left_hand", "right_hand", 1.0)
+    shelf, post = exp.obstacles
+    np.testing.assert_allclose(shelf.placement.rotation, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
+    assert shelf.as_dict()["size"] == pytest.approx([0.3, 0.8, 0.02])
+    assert post.as_dict() == {**post.as_dict(), "shape": "capsule", "radius": 0.02, "length": 0.5}
+    obstacle = '[[obstacle]]\nname = "o"\nposition_m = [0, 0, 0]\n'
+    for text, match in (
+        (obstacle + 'shape = "cone"\n', "shape 'cone' is not one of box, sphere, capsule, cylinder"),
+        (obstacle + 'shape = "box"\n', "'size_m' must be 3 finite number"),
+        (obstacle + 'shape = "sphere"\nradius_m = -0.1\n', "sizes must be > 0 m"),
+        (
+            obstacle + 'shape = "sphere"\nradius_m = 0.1\ncolour = "red"\n',
+            "unknown key 'colour'.*valid keys: name",
+        ),
+        ('[relative]\nframe = "left_hand"\nbase = "x"\n', "unknown key 'base' in \\[relative\\]"),
+    ):
+        path.write_text(head + text)
+        with pytest.raises(qr.TaskFileError, match=match):
+            load_experiment(path)
+    tuning = tmp_path / "tuning.toml"
+    base = "[filter]\nthreshold = 0.4\nmax_damping = 16\n[task]\nlength_scale_m_per_rad = 0.15\n"
+    base += "feedback_gain_per_s = 10\n[posture]\ngain_per_s = 2\ncost = 0.01\n"
+    for text, match in (
+        ("[collision]\nmin_distance_m = -0.01\n", "min_distance must be a finite number of metres >= 0"),
+        ("[collision]\ndetection_distance_m = 0.001\n", "must be greater than min_distance"),
+        ("[collision]\nself_colision = true\n", "unknown key 'self_colision' in \\[collision\\]"),
+    ):
+        tuning.write_text(base + text)
+        with pytest.raises(qr.TaskFileError, match=match):
+            load_tuning(tuning)
+    assert load_tuning().collision.self_collision  # the shipped tuning avoids the body's own capsules

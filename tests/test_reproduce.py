@@ -9,7 +9,9 @@ import json
 import tomllib
 from pathlib import Path
 
+import coal
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import qpreach as qr
@@ -186,3 +188,79 @@ def test_placement_map_marks_the_task_file_placement():
     assert grid["reached"].all()
     d_f = grid["movements"].index("D→F")
     assert grid["linearity_index"][0, 0, d_f] >= 3.5 > grid["linearity_index"][1, 0, d_f]
+
+
+def test_no_motion_penetrates_by_an_independent_coal_query(run):
+    """Every sample of every motion of the reproduction: coal's distance between every pair of the human's
+    capsules (built here from ``human23.capsules`` and Pinocchio's link placements) that are not on the same or
+    adjacent links and apart at ``rest``, and between every moving capsule and the task file's table (read here
+    with tomllib), is ≥ 0."""
+    from qpreach.robots import human23
+
+    _, out, _, _ = run
+    tasks = TUNING_FILE.parent
+    robot = qr.load_robot("human23")
+    model, data = robot.model, robot.model.createData()
+    capsules = human23.capsules()
+    link = [model.getFrameId(c.body) for c in capsules]
+    joint = [model.frames[f].parentJoint for f in link]
+
+    def shape(c):  # the capsule in its own frame: coal's capsule runs along z, centred
+        length = float(np.linalg.norm(c.b - c.a))
+        if length < 1e-9:
+            return coal.Sphere(c.radius), pin.SE3(np.eye(3), c.a)
+        axis = (c.b - c.a) / length
+        rotation = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis).matrix()
+        return coal.Capsule(c.radius, length), pin.SE3(rotation, 0.5 * (c.a + c.b))
+
+    shapes = [shape(c) for c in capsules]
+
+    def placements(q):
+        pin.framesForwardKinematics(model, data, q)
+        return [data.oMf[f] * local for f, (_, local) in zip(link, shapes, strict=True)]
+
+    def distance(s1, m1, s2, m2):
+        result = coal.DistanceResult()
+        return coal.distance(s1, coal.Transform3s(m1.rotation, m1.translation), s2,
+                             coal.Transform3s(m2.rotation, m2.translation), coal.DistanceRequest(), result)  # fmt: skip
+
+    def next_link_up(j):
+        j = model.parents[j]
+        while j and j not in joint:
+            j = model.parents[j]
+        return j
+
+    rest = placements(robot.q_rest)
+    pairs = [
+        (a, b)
+        for a in range(len(capsules))
+        for b in range(a + 1, len(capsules))
+        if (joint[a] or joint[b])
+        and joint[a] != joint[b]
+        and next_link_up(joint[a]) != joint[b]
+        and next_link_up(joint[b]) != joint[a]
+        and distance(shapes[a][0], rest[a], shapes[b][0], rest[b]) > 0.005
+    ]
+    assert len(pairs) > 50
+    tables = {}
+    for name in ("test1", "exp3"):
+        (spec,) = tomllib.loads((tasks / f"{name}.toml").read_text())["obstacle"]
+        tables[name] = (coal.Box(*spec["size_m"]), pin.SE3(np.eye(3), np.array(spec["position_m"])))
+    smallest = {}
+    for name in ("test1", "test2", "exp2", "exp3"):
+        motion = qr.Motion.load(out / f"{name}.npz")
+        worst = np.inf
+        for q in motion.q:
+            placed = placements(q)
+            for a, b in pairs:
+                worst = min(worst, distance(shapes[a][0], placed[a], shapes[b][0], placed[b]))
+            if name in tables:
+                box, where = tables[name]
+                for a in range(len(capsules)):
+                    if joint[a]:
+                        worst = min(worst, distance(shapes[a][0], placed[a], box, where))
+        smallest[name] = worst
+    assert min(smallest.values()) >= 0.0, smallest
+    report = json.loads((out / "results.json").read_text())
+    recorded = {e["name"]: e["clearance"] for e in report["experiments"]}
+    assert recorded == pytest.approx(smallest, abs=1e-6)

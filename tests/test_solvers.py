@@ -28,13 +28,18 @@ H-norm: ``‖dq − dq*‖_H ≤ √(2 (f(dq) − f*))``. The README states the 
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import pinocchio as pin
 import pytest
 import qpsolvers
-from conftest import fraction, frame_pose, interior_configuration, rate_for, reference_metric, reference_rows
+from conftest import (
+    frame_pose,
+    interior_configuration,
+    rate_for,
+    reference_metric,
+    reference_objective,
+    reference_rows,
+)
 
 import qpreach as qr
 from qpreach.constraints import Constraint, ConstraintRows, Contact
@@ -107,23 +112,9 @@ class Problem:
 
     def reference_qp(self) -> tuple[np.ndarray, ...]:
         """H, g, lower, upper and σ from DESIGN.md's formulas (full SVD of J L⁻ᵀ)."""
-        robot, q, task = self.robot, self.q, self.task
-        model = robot.model
-        J, e = reference_rows(robot, q, [task], self.dt)
-        W = reference_metric(robot, q, self.metric)
-        L = np.linalg.cholesky(W)
-        _, sigma, Vt = np.linalg.svd(np.linalg.solve(L, J.T).T)  # J L⁻ᵀ = U Σ Ṽᵀ, full Ṽ
-        m = J.shape[0]
-        Vm, Vn = Vt[:m].T, Vt[m:].T
-        N = L @ Vn @ Vn.T @ L.T
-        z = fraction(self.posture.gain, self.dt) * pin.difference(model, q, self.posture.q_ref)
-        c_p = self.posture.cost
-        H = J.T @ J + L @ Vm @ np.diag(self.filter.alpha_squared(sigma)) @ Vm.T @ L.T + c_p * N
-        g = -J.T @ e - c_p * N @ z
-        vdt = robot.velocity_limit * self.dt
-        lower = np.maximum(model.lowerPositionLimit - q, -vdt)
-        upper = np.minimum(model.upperPositionLimit - q, vdt)
-        return 0.5 * (H + H.T), g, lower, upper, sigma
+        J, e = reference_rows(self.robot, self.q, [self.task], self.dt)
+        W = reference_metric(self.robot, self.q, self.metric)
+        return reference_objective(self.robot, self.q, J, e, W, self.filter, self.posture, self.dt)
 
     def objective(self, dq: np.ndarray) -> float:
         return float(0.5 * dq @ self.H @ dq + self.g @ dq)
@@ -257,12 +248,11 @@ def test_inequality_rows_join_the_box(free: Problem, solver: str) -> None:
     )
     step = ik.step(p.q, p.dt)
     assert step.solver == solver
-    share = qr.PostureTask(
-        p.posture.q_ref, gain=p.posture.gain, cost=p.posture.cost * POSTURE_SHARE_WITH_ROWS
+    J, e = reference_rows(p.robot, p.q, [p.task], p.dt)
+    W = reference_metric(p.robot, p.q, p.metric)
+    H, g, *_ = reference_objective(
+        p.robot, p.q, J, e, W, p.filter, p.posture, p.dt, p.posture.cost * POSTURE_SHARE_WITH_ROWS
     )
-    scaled = copy.copy(p)
-    scaled.posture = share
-    H, g, *_ = scaled.reference_qp()
     expected = qpsolvers.solve_qp(
         H, g, G=a[None, :], h=np.array([b]), lb=p.lower, ub=p.upper, solver="quadprog"
     )

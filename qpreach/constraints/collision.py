@@ -49,6 +49,7 @@ __all__ = [
     "DEFAULT_DETECTION_DISTANCE",
     "DEFAULT_GAIN",
     "DEFAULT_MIN_DISTANCE",
+    "GJK_TOLERANCE",
     "HYSTERESIS",
     "SEPARATION_SHARE",
     "CollisionAvoidance",
@@ -65,22 +66,12 @@ DEFAULT_DETECTION_DISTANCE = 0.05
 DEFAULT_GAIN = 10.0
 #: Width of the band above the detection distance, as a fraction of it, where pairs are computed at every step.
 HYSTERESIS = 0.2
+#: Tolerance of coal's GJK on the witness points (m).
+GJK_TOLERANCE = 1e-9
 #: A pair closer than its minimum distance is asked to move apart by at most this share of what the box allows.
 SEPARATION_SHARE = 0.5
 
 _WORLD = pin.ReferenceFrame.WORLD
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise ``a × b`` of (r, 3) arrays (``np.cross`` costs ~20 µs per call at this size)."""
-    return np.stack(
-        [
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        ],
-        axis=1,
-    )
 
 
 class CollisionAvoidance(Constraint):
@@ -138,8 +129,9 @@ class CollisionAvoidance(Constraint):
         self.pairs: tuple[tuple[str, str], ...] = tuple((self.names[a], self.names[b]) for a, b in index)
         self._index = np.array(index, dtype=int).reshape(-1, 2)
         self._joint = np.array([obj.parentJoint for obj in self.geometry.geometryObjects], dtype=int)
+        self._pair_joints = [(int(self._joint[a]), int(self._joint[b])) for a, b in index]
         self._data = robot.model.createData()
-        self._geometry_data = pin.GeometryData(self.geometry)
+        self._geometry_data = self._new_data()
         levers = self._levers()
         self._reach = levers[self._index[:, 0]] + levers[self._index[:, 1]]  # (P, nv) bound of |ḋ| per |q̇_j|
         self._vector = robot.nq == robot.nv and not robot._unit_parts  # q ⊖ q_ref = q − q_ref
@@ -381,34 +373,40 @@ class CollisionAvoidance(Constraint):
         ``[v; ω]`` per unit q̇), so ``nᵀv_p = [n, p × n] · J(j)``.
         """
         model, data = self.robot.model, self._data
-        pairs = [p for p, _, _ in found]
-        distance = np.array([d for _, d, _ in found])
-        point_a = np.array([r.getNearestPoint1() for _, _, r in found])
-        point_b = np.array([r.getNearestPoint2() for _, _, r in found])
-        normal = np.array([r.normal for _, _, r in found])
-        joints = self._joint[self._index[pairs]]  # (r, 2) the joints of both geometries, 0 for the world
-        used = sorted({j for j in joints.ravel().tolist() if j})
-        stacked = np.zeros((len(used) + 1, 6, model.nv))  # slot 0: the world, which does not move
-        for k, j in enumerate(used):
-            stacked[k + 1] = pin.getJointJacobian(model, data, j, _WORLD)
-        slot = np.searchsorted(used, joints) + 1
-        slot[joints == 0] = 0
-        weights_a = np.concatenate([normal, _cross(point_a, normal)], axis=1)  # (r, 6)
-        weights_b = np.concatenate([normal, _cross(point_b, normal)], axis=1)
-        J = np.einsum("rk,rkn->rn", weights_b, stacked[slot[:, 1]])
-        J -= np.einsum("rk,rkn->rn", weights_a, stacked[slot[:, 0]])
+        # per contact in plain arithmetic (each numpy call costs ~1 µs at this size), one product at the end
+        slots: dict[int, int] = {}  # joint -> its block of 6 rows in the stacked Jacobian
+        entries = []
+        contacts = []
+        distance = np.empty(len(found))
+        names, new = self.pairs, tuple.__new__  # NamedTuple's generated __new__ costs ~1 µs a contact
+        for i, (p, d, result) in enumerate(found):
+            point_a, point_b, normal = result.getNearestPoint1(), result.getNearestPoint2(), result.normal
+            distance[i] = d
+            contacts.append(new(Contact, (names[p], d, point_a, point_b, normal, False)))
+            nx, ny, nz = normal.tolist()
+            for j, point, sign in (
+                (self._pair_joints[p][1], point_b, 1.0),
+                (self._pair_joints[p][0], point_a, -1.0),
+            ):
+                if j:
+                    px, py, pz = point.tolist()
+                    weights = [nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx]
+                    entries.append((i, slots.setdefault(j, len(slots)), sign, weights))
+        W = np.zeros((len(found), 6 * len(slots)))
+        for i, slot, sign, weights in entries:
+            W[i, 6 * slot : 6 * slot + 6] = weights if sign > 0.0 else [-w for w in weights]
+        J = (
+            W @ np.vstack([pin.getJointJacobian(model, data, j, _WORLD) for j in slots])
+            if slots
+            else W[:, :0]
+        )
         fraction = 1.0 if self.gain == math.inf else fraction_per_step(self.gain, dt)
         b = fraction * (distance - self.min_distance)
         separating = b < 0.0
         if separating.any():  # closer than d_s: move apart, by no more than a share of what the box allows
             capacity = np.maximum(J * lower, J * upper).sum(axis=1)
             b = np.where(separating, np.maximum(b, -SEPARATION_SHARE * capacity), b)
-        names, new = self.pairs, tuple.__new__  # NamedTuple's generated __new__ costs ~1 µs a contact
-        contacts = tuple(
-            new(Contact, (names[p], d, point_a[i], point_b[i], normal[i], False))
-            for i, (p, d) in enumerate(zip(pairs, distance.tolist(), strict=True))
-        )
-        return ConstraintRows(-J, b, contacts, separating)
+        return ConstraintRows(-J, b, tuple(contacts), separating)
 
     # -- description ----------------------------------------------------------------------------------------
 
@@ -427,11 +425,19 @@ class CollisionAvoidance(Constraint):
     def distances(self, q: np.ndarray) -> np.ndarray:
         """Signed distance (m) of every pair of :attr:`pairs` at ``q`` (all computed, on a private data)."""
         model = self.robot.model
-        geometry_data = pin.GeometryData(self.geometry)
+        geometry_data = self._new_data()
         pin.computeDistances(
             model, model.createData(), self.geometry, geometry_data, self.robot.check_configuration(q)
         )
         return np.array([result.min_distance for result in geometry_data.distanceResults])
+
+    def _new_data(self) -> pin.GeometryData:
+        """Geometry data whose GJK runs to :data:`GJK_TOLERANCE` (coal's default 1e-6 leaves the witness point of a
+        capsule against a box edge far enough off to make its row 6e-4 off the finite-difference Jacobian)."""
+        data = pin.GeometryData(self.geometry)
+        for request in data.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE
+        return data
 
     def __repr__(self) -> str:
         return (

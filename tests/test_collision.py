@@ -1,0 +1,354 @@
+"""Collision avoidance (DESIGN.md "Collision avoidance"): geometry, pairs, rows, the constrained step, recovery.
+
+Expectations come from outside ``qpreach.constraints``: the URDF's collision elements as Pinocchio parses them,
+finite differences of coal distances, mink's ``CollisionAvoidanceLimit`` on the same shapes in MuJoCo, and the
+step's QP built here from DESIGN.md's formulas and solved by quadprog.
+"""
+
+from __future__ import annotations
+
+import math
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+import qpsolvers
+from conftest import fraction, frame_pose, reference_metric, reference_objective, reference_rows
+
+import qpreach as qr
+from qpreach.constraints.collision import HYSTERESIS
+from qpreach.exceptions import RobotLoadWarning
+from qpreach.ik import POSTURE_SHARE_WITH_ROWS
+
+#: the table of test 1 and experiment 3 (tasks/test1.toml): a box, its top 0.19 m above the hip centres
+TABLE_SIZE = (0.80, 1.20, 0.03)
+TABLE_CENTRE = np.array([0.58, 0.0, 0.175])
+
+
+def table(drop: float = 0.0) -> qr.Obstacle:
+    return qr.Obstacle("table", coal.Box(*TABLE_SIZE), pin.SE3(np.eye(3), TABLE_CENTRE - [0.0, 0.0, drop]))
+
+
+@pytest.fixture(scope="module")
+def human() -> qr.Robot:
+    return qr.load_robot("human23")
+
+
+def finite_difference_rows(constraint: qr.CollisionAvoidance, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """∂d/∂q (pairs × nv) of every pair by central differences of coal's distances."""
+    robot = constraint.robot
+    out = np.empty((len(constraint.pairs), robot.nv))
+    for j in range(robot.nv):
+        step = np.zeros(robot.nv)
+        step[j] = h
+        plus = constraint.distances(pin.integrate(robot.model, q, step))
+        minus = constraint.distances(pin.integrate(robot.model, q, -step))
+        out[:, j] = (plus - minus) / (2 * h)
+    return out
+
+
+def test_human_capsules_are_the_urdf_cylinders_and_spheres(human):
+    """Each coal capsule of ``collision_model`` is the URDF's cylinder of the same radius and length, on the same
+    link at the same place, with the URDF's two spheres at its ends (the head: one sphere)."""
+    urdf = human.geometry("collision")
+    model = human.collision_model
+    assert model.ngeoms == 16
+    for obj in model.geometryObjects:
+        on_link = [o for o in urdf.geometryObjects if o.parentFrame == obj.parentFrame]
+        shape = obj.geometry
+        centre, axis = obj.placement.translation, obj.placement.rotation[:, 2]
+        spheres = [o for o in on_link if isinstance(o.geometry, coal.Sphere)]
+        if isinstance(shape, coal.Sphere):
+            assert any(np.allclose(s.placement.translation, centre, atol=1e-9) for s in spheres)
+            continue
+        assert isinstance(shape, coal.Capsule)
+        (cylinder,) = [
+            o
+            for o in on_link
+            if isinstance(o.geometry, coal.Cylinder)
+            and np.allclose(o.placement.translation, centre, atol=1e-9)
+        ]
+        assert cylinder.parentJoint == obj.parentJoint
+        assert math.isclose(cylinder.geometry.radius, shape.radius, abs_tol=1e-12)
+        assert math.isclose(cylinder.geometry.halfLength, shape.halfLength, abs_tol=1e-9)
+        assert abs(abs(cylinder.placement.rotation[:, 2] @ axis) - 1.0) < 1e-9
+        for end in (-1.0, 1.0):
+            tip = centre + end * shape.halfLength * axis
+            assert any(
+                np.allclose(s.placement.translation, tip, atol=1e-9) and s.geometry.radius == shape.radius
+                for s in spheres
+            )
+
+
+def test_default_pairs_skip_adjacent_bodies_and_contacts_at_rest(human):
+    constraint = qr.CollisionAvoidance(human, [table()])
+    geometry, model = constraint.geometry, human.model
+    joint = {o.name: o.parentJoint for o in geometry.geometryObjects}
+    carriers = set(joint.values())
+
+    def body_above(j: int) -> int:
+        j = model.parents[j]
+        while j and j not in carriers:
+            j = model.parents[j]
+        return j
+
+    robot_names = {o.name for o in human.collision_model.geometryObjects}
+    at_rest = dict(zip(constraint.pairs, constraint.distances(human.q_rest), strict=True))
+    for a, b in constraint.pairs:
+        assert joint[a] or joint[b]  # something moves
+        if b in robot_names:  # a self pair: not on one body or adjacent ones, apart at rest
+            assert (
+                joint[a] != joint[b] and body_above(joint[a]) != joint[b] and body_above(joint[b]) != joint[a]
+            )
+            assert at_rest[a, b] > constraint.min_distance
+    assert ("abdomen", "right_forearm") in constraint.pairs  # the cross-body reaches of experiment 3
+    assert ("right_forearm", "right_hand") not in constraint.pairs and (
+        "chest",
+        "right_upper_arm",
+    ) not in at_rest
+    moving = [o.name for o in human.collision_model.geometryObjects if o.parentJoint]
+    assert {a for a, b in constraint.pairs if b == "table"} == set(moving)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_distance_rows_are_the_finite_difference_jacobians(human, seed):
+    """``−A`` is ∂d/∂q of each pair within the detection distance, ``b = (1 − e^{−k dt})(d − d_s)``."""
+    constraint = qr.CollisionAvoidance(human, [table()], detection_distance=0.4, gain=7.0)
+    q = human.q_rest + 0.08 * np.random.default_rng(seed).standard_normal(human.nq)
+    dt = 0.01
+    rows = constraint.evaluate(q, dt, -np.ones(human.nv), np.ones(human.nv))
+    expected = finite_difference_rows(constraint, q)
+    distances = constraint.distances(q)
+    index = [constraint.pairs.index(c.pair) for c in rows.contacts]
+    assert sorted(index) == sorted(np.flatnonzero(distances < 0.4).tolist())
+    assert len(index) > 20
+    np.testing.assert_allclose(-rows.A, expected[index], atol=1e-7)
+    kept = distances[index] >= constraint.min_distance
+    np.testing.assert_allclose(rows.b[kept], fraction(7.0, dt) * (distances[index][kept] - 0.005), atol=1e-15)
+
+
+def test_distance_rows_equal_minks_collision_avoidance_limit(human):
+    """mink's ``CollisionAvoidanceLimit`` on the same capsules and box in MuJoCo, gain ``1 − e^{−k dt}``: the same
+    pairs get a row, with the same coefficients; its bound ``h`` (on velocities) is ``b/dt``."""
+    mink = pytest.importorskip("mink")
+    import mujoco
+
+    from qpreach import peers
+
+    dt, gain = 0.01, 30.0
+    constraint = qr.CollisionAvoidance(human, [table()], gain=gain)
+    model = peers.mujoco_collision_model(human, constraint)
+    perm = peers.joint_permutation(human, model)
+    limit = mink.CollisionAvoidanceLimit(
+        model,
+        [([a], [b]) for a, b in constraint.pairs],
+        gain=fraction(gain, dt),
+        minimum_distance_from_collisions=constraint.min_distance,
+        collision_detection_distance=constraint.detection_distance,
+    )
+    configuration = mink.Configuration(model)
+    geom = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i): i for i in range(model.ngeom)}
+    for seed in range(3):
+        q = human.q_rest + 0.05 * np.random.default_rng(seed).standard_normal(human.nq)
+        configuration.update(q[perm])
+        G, h = limit.compute_qp_inequalities(configuration, dt)
+        rows = constraint.evaluate(q, dt, -np.ones(human.nv), np.ones(human.nv))
+        theirs = {}
+        for k in np.flatnonzero(np.isfinite(h)):
+            a, b = limit.geom_id_pairs[k]
+            theirs[frozenset((a, b))] = k
+        ours = {frozenset((geom[c.pair[0]], geom[c.pair[1]])): i for i, c in enumerate(rows.contacts)}
+        assert ours.keys() == theirs.keys()
+        for key, i in ours.items():
+            k = theirs[key]
+            np.testing.assert_allclose(rows.A[i], G[k][np.argsort(perm)], atol=1e-9)
+            if rows.contacts[i].distance > constraint.min_distance:  # mink does not push apart below d_s
+                assert abs(rows.b[i] - h[k] * dt) < 1e-9
+
+
+def test_constrained_step_is_the_reference_qp(human):
+    """The hand driven into the table: its row binds, and the step (daqp) is the QP built here — H, g from
+    DESIGN.md with the posture cost scaled by ``POSTURE_SHARE_WITH_ROWS``, rows from finite differences —
+    solved by quadprog. (Off ``rest``, where the forearms lie parallel to the table top and their distance has
+    no derivative: every point of the capsule's axis is a witness.)"""
+    constraint = qr.CollisionAvoidance(human, [table()], self_collision=False)
+    hand = qr.FrameTask("right_hand", 1.0, 0.15)
+    q = human.q_rest + 0.03 * np.random.default_rng(5).standard_normal(human.nq)
+    start = frame_pose(human, q, "right_hand")
+    hand.set_target(pin.SE3(start.rotation, start.translation + np.array([0.02, 0.0, -0.06])))
+    posture = qr.PostureTask(human.q_rest, gain=2.0, cost=1e-2)
+    flt = qr.SigmaFilter(0.4, 16.0)
+    ik = qr.IK(human, [hand], posture=posture, filter=flt, constraints=[constraint], solver="daqp")
+    dt = 0.01
+    step = ik.step(q, dt)
+    assert step.solver == "daqp" and ("right_hand", "table") in step.active_pairs
+    J, e = reference_rows(human, q, [hand], dt)
+    W = reference_metric(human, q, "inertia")
+    H, g, lower, upper, _ = reference_objective(
+        human, q, J, e, W, flt, posture, dt, posture.cost * POSTURE_SHARE_WITH_ROWS
+    )
+    distances = constraint.distances(q)
+    near = np.flatnonzero(distances < constraint.detection_distance)
+    A = -finite_difference_rows(constraint, q)[near]
+    b = fraction(constraint.gain, dt) * (distances[near] - constraint.min_distance)
+    expected = qpsolvers.solve_qp(H, g, G=A, h=b, lb=lower, ub=upper, solver="quadprog")
+    assert np.abs(step.dq - expected).max() < 1e-6 * np.abs(expected).max()
+    assert (A @ step.dq <= b + 1e-9).all()
+
+
+def test_no_pair_within_detection_distance_leaves_the_step_as_it_was(human):
+    """Along a motion whose pairs stay far (the table 0.30 m lower), every step is bit for bit the step without
+    the constraint, closed form included."""
+    hand = qr.FrameTask("right_hand", 1.0, 0.15)
+    start = frame_pose(human, human.q_rest, "right_hand")
+    posture = qr.PostureTask(human.q_rest, gain=2.0, cost=1e-2)
+    far = qr.CollisionAvoidance(human, [table(drop=0.30)], self_collision=False)
+    plain = qr.IK(human, [hand], posture=posture, solver="daqp")
+    guarded = qr.IK(human, [hand], posture=posture, solver="daqp", constraints=[far])
+    q = human.q_rest
+    for k in range(60):
+        hand.set_target(pin.SE3(start.rotation, start.translation + 0.002 * k * np.array([1.0, -0.5, 0.5])))
+        a, b = plain.step(q, 0.01), guarded.step(q, 0.01)
+        assert np.array_equal(a.dq, b.dq) and a.solver == b.solver == "closed_form"
+        assert b.contacts == () and b.distance == math.inf
+        q = a.q
+    assert far.distances(q).min() > far.detection_distance
+
+
+def test_pairs_within_detection_distance_are_exactly_those_reported(human):
+    """The far pairs are skipped only while a bound proves them far: along a motion of the arms and trunk, the
+    contacts of each step are exactly the pairs whose coal distance is below the detection distance."""
+    constraint = qr.CollisionAvoidance(human, [table()])
+    rng = np.random.default_rng(3)
+    lower, upper = -np.ones(human.nv), np.ones(human.nv)
+    q = human.q_rest.copy()
+    velocity = np.zeros(human.nv)
+    refreshed = skipped = 0
+    for _ in range(200):
+        velocity = 0.9 * velocity + 0.0005 * rng.standard_normal(human.nv)
+        q = np.clip(q + velocity, human.model.lowerPositionLimit, human.model.upperPositionLimit)
+        before = constraint._q_ref
+        rows = constraint.evaluate(q, 0.01, lower, upper)
+        refreshed += constraint._q_ref is not before
+        skipped += constraint._q_ref is before
+        distances = constraint.distances(q)
+        expected = {constraint.pairs[k] for k in np.flatnonzero(distances < constraint.detection_distance)}
+        found = set() if rows is None else {c.pair for c in rows.contacts}
+        assert found == expected
+        for c in () if rows is None else rows.contacts:
+            assert math.isclose(c.distance, distances[constraint.pairs.index(c.pair)], abs_tol=1e-12)
+    assert refreshed > 5 and skipped > 5  # both paths ran
+    assert HYSTERESIS > 0
+
+
+def test_step_reports_the_smallest_distance_and_the_pairs_that_bind(human):
+    constraint = qr.CollisionAvoidance(human, [table()])
+    hand = qr.FrameTask("right_hand", 1.0)
+    start = frame_pose(human, human.q_rest, "right_hand")
+    hand.set_target(pin.SE3(start.rotation, start.translation + np.array([0.0, 0.0, -0.05])))
+    ik = qr.IK(human, [hand], posture=qr.PostureTask(human.q_rest), constraints=[constraint])
+    step = ik.step(human.q_rest, 0.01)
+    distances = constraint.distances(human.q_rest)
+    within = distances[distances < constraint.detection_distance]
+    assert math.isclose(step.distance, within.min(), abs_tol=1e-12)
+    assert len(step.contacts) == within.size
+    rows = constraint.evaluate(human.q_rest, 0.01, -np.ones(human.nv), np.ones(human.nv))
+    slack = rows.b - rows.A @ step.dq
+    for contact, gap in zip(step.contacts, slack, strict=True):
+        assert contact.active == (gap < 1e-9)
+        assert np.allclose(contact.point_b - contact.point_a, contact.distance * contact.normal, atol=1e-9)
+    assert step.active_pairs and set(step.active_pairs) <= {c.pair for c in step.contacts}
+
+
+def test_a_start_in_penetration_moves_out_never_infeasible(human):
+    """The table raised 2 cm into the forearms and hands of ``rest``, the hand held where it is (inside): the steps
+    move them out (status ``separating``) within 0.2 s and keep them out, the held hand pressing the forearm
+    against the table (2-3 mm: a forearm parallel to the top has a witness point at either end, and the step
+    linearised at one lets the other dip); a hand squeezed between two boards gets a step all the same (the
+    demand to separate is relaxed, never infeasible)."""
+    raised = qr.Obstacle(
+        "table", coal.Box(*TABLE_SIZE), pin.SE3(np.eye(3), TABLE_CENTRE + np.array([0.0, 0.0, 0.02]))
+    )
+    constraint = qr.CollisionAvoidance(human, [raised], self_collision=False)
+    assert constraint.distances(human.q_rest).min() < 0.0
+    hand = qr.FrameTask("right_hand", 1.0)
+    hand.set_target(frame_pose(human, human.q_rest, "right_hand"))  # hold: only the constraint moves the arm
+    ik = qr.IK(human, [hand], posture=qr.PostureTask(human.q_rest), constraints=[constraint])
+    q, worst = human.q_rest, [constraint.distances(human.q_rest).min()]
+    for _ in range(100):
+        step = ik.step(q, 0.01)
+        assert step.status == "separating" and step.distance < constraint.min_distance
+        q = step.q
+        worst.append(constraint.distances(q).min())
+    assert worst[0] < -0.01 and np.all(np.diff(worst[:20]) > 0.0) and min(worst[20:]) > 0.002
+    above = qr.Obstacle("lid", coal.Box(0.4, 0.4, 0.02), pin.SE3(np.eye(3), np.array([0.40, -0.165, 0.245])))
+    squeezed = qr.CollisionAvoidance(human, [raised, above], self_collision=False)
+    pinch = qr.IK(human, [hand], posture=qr.PostureTask(human.q_rest), constraints=[squeezed], solver="daqp")
+    step = pinch.step(human.q_rest, 0.01)
+    assert step.status == "separating" and np.all(np.isfinite(step.dq))
+
+
+def test_motion_records_obstacles_and_contacts(human, tmp_path):
+    constraint = qr.CollisionAvoidance(human, [table()])
+    hand = qr.FrameTask("right_hand", 1.0)
+    ik = qr.IK(human, [hand], posture=qr.PostureTask(human.q_rest), constraints=[constraint])
+    start = frame_pose(human, human.q_rest, "right_hand")
+    goal = pin.SE3(start.rotation, start.translation + np.array([0.05, 0.0, 0.05]))
+    motion = qr.track(ik, human.q_rest, [qr.reach("up", goal, 0.3)], settle=0.05)
+    motion = qr.Motion.load(motion.save(tmp_path / "m.npz"))
+    (obstacle,) = motion.meta["obstacles"]
+    assert obstacle["shape"] == "box" and obstacle["size"] == list(TABLE_SIZE)
+    np.testing.assert_allclose(np.array(obstacle["placement"])[:3, 3], TABLE_CENTRE)
+    log = motion.meta["collision"]
+    assert len(log["distance"]) == len(log["contacts"]) == len(motion.t) - 1
+    assert [tuple(p) for p in log["pairs"]] == list(constraint.pairs)
+    k = 0
+    first = {tuple(log["pairs"][c[0]]): c[1] for c in log["contacts"][k]}
+    distances = constraint.distances(motion.q[k])
+    assert first == pytest.approx(
+        {p: d for p, d in zip(constraint.pairs, distances, strict=True) if d < constraint.detection_distance},
+        abs=1e-6,
+    )
+
+
+def test_bad_collision_input_says_what_and_lists_the_choices(human, tmp_path):
+    with pytest.raises(qr.UnknownNameError, match=r"unknown geometry 'elbow'.*abdomen.*right_forearm.*table"):
+        qr.CollisionAvoidance(human, [table()], pairs=[("elbow", "table")])
+    for name, value in (
+        ("min_distance", -0.01),
+        ("min_distance", math.nan),
+        ("detection_distance", math.inf),
+    ):
+        with pytest.raises(qr.InvalidParameterError, match=name):
+            qr.CollisionAvoidance(human, **{name: value})
+    with pytest.raises(qr.InvalidParameterError, match="greater than min_distance"):
+        qr.CollisionAvoidance(human, min_distance=0.05, detection_distance=0.02)
+    for gain in (0.0, -1.0, math.nan, "fast"):
+        with pytest.raises(qr.InvalidParameterError, match="collision gain"):
+            qr.CollisionAvoidance(human, gain=gain)
+    with pytest.raises(qr.InvalidObstacleError, match=r"coal collision geometry .*coal.Box.*got list"):
+        qr.Obstacle("table", [0.8, 1.2, 0.03], pin.SE3.Identity())
+    for placement in ([1.0, 2.0, 3.0], np.eye(3), np.diag([1.0, 1.0, -1.0, 1.0])):
+        with pytest.raises(qr.InvalidObstacleError, match="placement of obstacle 'table'"):
+            qr.Obstacle("table", coal.Box(1.0, 1.0, 1.0), placement)
+    with pytest.raises(qr.InvalidObstacleError, match="already a geometry"):
+        qr.CollisionAvoidance(human, [qr.Obstacle("right_hand", coal.Sphere(0.1), pin.SE3.Identity())])
+    with pytest.raises(qr.InvalidParameterError, match="neither geometry moves"):
+        qr.CollisionAvoidance(human, [table()], pairs=[("pelvis", "table")])
+    with pytest.raises(qr.InvalidParameterError, match="self_collision=False"):
+        qr.CollisionAvoidance(human, [table()], self_collision=False, pairs=[("abdomen", "right_hand")])
+    with pytest.raises(qr.InvalidParameterError, match="no pair to check"):
+        qr.CollisionAvoidance(human, self_collision=False)
+    bare = tmp_path / "bare.urdf"
+    bare.write_text(
+        '<robot name="bare"><link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/>'
+        '<child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
+    )
+    with pytest.warns(RobotLoadWarning, match="massless"):
+        bare_robot = qr.load_robot(bare)
+    with pytest.raises(qr.CollisionModelError, match=r"no collision geometry.*no <collision> elements"):
+        qr.CollisionAvoidance(bare_robot)
+    other = qr.load_robot("human23")
+    with pytest.raises(qr.InvalidParameterError, match="another Robot"):
+        qr.IK(human, [qr.FrameTask("right_hand")], constraints=[qr.CollisionAvoidance(other, [table()])])
