@@ -29,6 +29,8 @@ if TYPE_CHECKING:  # imported for real inside run(), so that `qpreach --help` st
 
 #: experiments of the reproduction, in the order of the paper
 EXPERIMENTS = ("test1", "test2", "exp2", "exp3")
+#: examples beyond the paper, run with the same tuning (tasks/carry.toml: a two-handed carry among obstacles)
+EXAMPLES = ("carry",)
 #: limits the reproduction is judged against (the issue's acceptance criteria)
 CRITERIA = {
     "test1_max_li": 5.0,
@@ -47,6 +49,8 @@ CRITERIA = {
     "max_dimensionless_jerk": 150.0,
     "max_speed_change": 0.10,
     "max_first_step_joint_speed": 0.5,
+    # issue 14: the example's left hand holds its pose in the right hand's frame (largest drift, m)
+    "carry_relative_position_error": 2e-3,
 }
 #: the release mechanisms compared on test 2 in release_test2.png: label -> changes to the tuning
 RELEASE_VARIANTS = {
@@ -142,6 +146,11 @@ def reproduce(
     }
     test2 = next(e for e in report["experiments"] if e["name"] == "test2")
     test2["unfiltered"] = experiment_entry(results["test2_unfiltered"])["movements"]
+    report["examples"] = []
+    for name in EXAMPLES:
+        results[name] = run_experiment(name, tuning, rate=rate, progress=True)
+        results[name].motion.save(out / f"{name}.npz")
+        report["examples"].append({**experiment_entry(results[name]), **held_relation(results[name])})
     report["kinesis"] = kinesis_distribution()
     report["figures"] = write_figures(results, tuning, out, rate)
     report["checks"] = checks(report)
@@ -176,6 +185,7 @@ def experiment_entry(result: ExperimentResult) -> dict[str, Any]:
         "movements": [_clean(m.metrics) for m in result.movements],
         "limit_violation": limit_violation(result.motion),
         "clearance": clearance(result),
+        "pairs": len(result.motion.meta.get("collision", {}).get("pairs", [])),
     }
 
 
@@ -199,6 +209,30 @@ def clearance(result: ExperimentResult) -> float | None:
     if not constraints:
         return None
     return float(min(c.distances(q).min() for c in constraints for q in motion.q))
+
+
+def held_relation(result: ExperimentResult) -> dict[str, Any]:
+    """For an experiment with a ``[relative]`` hand: the largest drift (m, rad) of its pose in the root frame from
+    the pose it had at the start, over the motion."""
+    from qpreach.poses import frame_pose
+
+    relative = result.experiment.relative
+    if relative is None:
+        return {}
+    motion = result.motion
+    robot = motion.load_robot()
+
+    def pose(q: np.ndarray) -> Any:
+        return frame_pose(robot, q, relative.root).actInv(frame_pose(robot, q, relative.frame))
+
+    start = pose(motion.q[0])
+    drift = [start.actInv(pose(q)) for q in motion.q]
+    import pinocchio as pin
+
+    return {
+        "relative_position_error": float(max(np.linalg.norm(d.translation) for d in drift)),
+        "relative_orientation_error": float(max(np.linalg.norm(pin.log3(d.rotation)) for d in drift)),
+    }
 
 
 def _clean(values: dict[str, Any]) -> dict[str, Any]:
@@ -246,7 +280,8 @@ def checks(report: dict[str, Any]) -> list[dict[str, Any]]:
     )
     crossed = max(e["limit_violation"] for e in report["experiments"])
     add("every movement: joint limits (largest violation, rad)", crossed, crossed <= 1e-9, "<= 1e-9")
-    gaps = [e["clearance"] for e in report["experiments"] if e.get("clearance") is not None]
+    everything = report["experiments"] + report.get("examples", [])
+    gaps = [e["clearance"] for e in everything if e.get("clearance") is not None]
     if gaps:
         add(
             "every motion: no penetration (smallest distance of the checked pairs, m)",
@@ -270,6 +305,30 @@ def checks(report: dict[str, Any]) -> list[dict[str, Any]]:
     ):
         limit = CRITERIA["max_" + key.removeprefix("max_")]
         add(what, worst[key], worst[key] <= limit, f"<= {limit:g}")
+    for example in report.get("examples", []):
+        name, moves = example["name"], example["movements"]
+        pe = max(m["final_position_error"] or 0.0 for m in moves)
+        oe = max(m["final_orientation_error"] or 0.0 for m in moves)
+        add(
+            f"example {name}: goal reached (final position error, m)",
+            pe,
+            pe <= CRITERIA["final_position_error"],
+            "<= 0.001",
+        )
+        add(
+            f"example {name}: goal reached (final orientation error, rad)",
+            oe,
+            oe <= CRITERIA["final_orientation_error"],
+            "<= 0.01",
+        )
+        if "relative_position_error" in example:
+            drift, limit = example["relative_position_error"], CRITERIA["carry_relative_position_error"]
+            add(
+                f"example {name}: the held hand keeps its pose (largest drift, m)",
+                drift,
+                drift <= limit,
+                f"<= {limit:g}",
+            )
     return rows
 
 
@@ -409,6 +468,11 @@ def write_figures(
         "release_test2.png": plots.release_comparison(release_runs(tuning, rate), frame, tuning.filter.threshold,
                                                       title="test 2: releasing what the filter holds back"),
     }  # fmt: skip
+    if "carry" in results:
+        figures["carry.png"] = plots.collision_clearance(
+            results["carry"].motion, ["right_hand", "left_hand"], "side",
+            "beyond the paper: both hands carry a box from the table onto a shelf (tasks/carry.toml)",
+        )  # fmt: skip
     for name, fig in figures.items():
         plots.save(fig, out / name)
     return {name: str(out / name) for name in figures}
@@ -440,6 +504,17 @@ def results_markdown(report: dict[str, Any], out: Path, relative_to: Path) -> st
     lines += [
         f"- {'✔' if c['ok'] else '✘'} {c['check']}: {c['value']:.4g} ({c['limit']})" for c in report["checks"]
     ]
+    for example in report.get("examples", []):
+        move = example["movements"][-1]
+        lines += [
+            "",
+            f"Beyond the paper (`tasks/{example['task_file']}`, {example['title'].split(': ', 1)[-1]}): the right palm "
+            f"ends {1e3 * move['final_position_error']:.2f} mm from its goal after a path of LI "
+            f"{move['linearity_index']:.0f} % (it rises over the shelf's edge), the left hand stays within "
+            f"{1e3 * example['relative_position_error']:.2f} mm and {example['relative_orientation_error']:.4f} rad "
+            f"of its pose in the right hand's frame, and the smallest distance of the "
+            f"{example['pairs']} checked pairs is {1e3 * example['clearance']:.1f} mm.",
+        ]
     lines += [""]
     for name in report["figures"]:
         lines.append(f"![{name[:-4]}]({prefix / name})")

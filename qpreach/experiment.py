@@ -80,12 +80,13 @@ EXPERIMENT_KEYS = {
     "": (
         "name", "title", "paper_section", "robot", "start_posture", "frame", "task", "rate_hz", "settle_max_s",
         "duration_s", "mean_speed_m_s", "min_duration_s", "paper", "layout", "orientation", "targets",
-        "sequence", "robot_parameters", "obstacle", "relative",
+        "sequence", "robot_parameters", "obstacle", "relative", "filter",
     ),
     "layout": ("origin_m", "x_axis", "y_axis"),
     "orientation": ("reference_heading_deg",),
     "sequence": ("targets", "approach"),
     "relative": ("frame", "root", "position_cost"),
+    "filter": ("threshold", "max_damping", "profile", "reason"),
 }  # fmt: skip
 TARGET_KEYS = ("position_m", "position_cm", "heading_deg")
 #: the shapes a task file's ``[[obstacle]]`` may have, with the size keys (m) each needs
@@ -95,7 +96,7 @@ OBSTACLE_SHAPES = {
     "capsule": ("radius_m", "length_m"),
     "cylinder": ("radius_m", "length_m"),
 }
-OBSTACLE_KEYS = ("name", "shape", "position_m", "rpy_deg", "size_m", "radius_m", "length_m")
+OBSTACLE_KEYS = ("name", "shape", "frame", "position_m", "rpy_deg", "size_m", "radius_m", "length_m")
 
 
 class CollisionTuning(NamedTuple):
@@ -193,6 +194,8 @@ class Experiment:
     studied: dict[str, str] = field(default_factory=dict)
     obstacles: list[Obstacle] = field(default_factory=list)
     relative: Relative | None = None
+    #: the task file's own ``[filter]``, which replaces the tuning's for this experiment (``None``: the tuning's)
+    filter: SigmaFilter | None = None
     path: str = ""
 
 
@@ -374,13 +377,33 @@ def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
         studied=_studied(paper, sequence, where),
         obstacles=_obstacles(data, where),
         relative=_relative(data, where),
+        filter=_filter(data, where),
         path=str(path),
     )
 
 
+def _filter(data: dict[str, Any], where: str) -> SigmaFilter | None:
+    """A task file's ``[filter]`` (``threshold``, ``max_damping``, ``profile``, and the ``reason`` it departs from
+    the tuning's), or ``None``."""
+    if "filter" not in data:
+        return None
+    table = _get(data, "filter", dict, where)
+    _get(table, "reason", str, where)  # a task file says why it departs from the one tuning
+    number = (int, float)
+    try:
+        return SigmaFilter(
+            _get(table, "threshold", number, where),
+            _get(table, "max_damping", number, where),
+            _get(table, "profile", str, where, "quadratic"),
+        )
+    except QPReachError as exc:
+        raise TaskFileError(f"{where}: [filter]: {exc}") from None
+
+
 def _obstacles(data: dict[str, Any], where: str) -> list[Obstacle]:
     """The ``[[obstacle]]`` tables: ``name``, ``shape`` (:data:`OBSTACLE_SHAPES` with its size keys, m),
-    ``position_m`` (its centre, world) and ``rpy_deg`` (roll, pitch, yaw about the world x, y, z; default 0)."""
+    ``position_m`` (its centre) and ``rpy_deg`` (roll, pitch, yaw about the fixed x, y, z axes; default 0), in the
+    world, or in the robot frame ``frame`` for an object the robot holds."""
     entries = _get(data, "obstacle", list, where, [])
     out = []
     for k, spec in enumerate(entries):
@@ -406,7 +429,8 @@ def _obstacles(data: dict[str, Any], where: str) -> list[Obstacle]:
         position = _vector(spec, "position_m", 3, where, name)
         rpy = np.radians(_vector(spec, "rpy_deg", 3, where, name, default=[0.0, 0.0, 0.0]))
         try:
-            out.append(Obstacle(name, geometry, pin.SE3(pin.rpy.rpyToMatrix(rpy), position)))
+            frame = _get(spec, "frame", str, where, None)
+            out.append(Obstacle(name, geometry, pin.SE3(pin.rpy.rpyToMatrix(rpy), position), frame))
         except QPReachError as exc:
             raise TaskFileError(f"{where}: {exc}") from None
     return out
@@ -553,7 +577,7 @@ def run_experiment(
         robot,
         tasks,
         posture=posture,
-        filter=tuning.filter,
+        filter=tuning.filter if exp.filter is None else exp.filter,
         metric=tuning.metric,
         solver=tuning.solver,
         constraints=collision_constraints(exp, tuning, robot),

@@ -19,7 +19,8 @@ names the shape and gives its size in its own frame, so that a viewer can draw i
 ``mesh``       ``vertices`` (k, 3) and ``triangles`` (t, 3) vertex indices
 =============  ===============================================================================
 
-plus ``name`` and ``placement`` (the 4×4 homogeneous matrix, world frame).
+plus ``name`` and ``placement`` (the 4×4 homogeneous matrix, world frame), or for an object the robot holds
+(``frame`` given: a carried box) ``frame`` and ``placement`` in that frame, which moves with it.
 """
 
 from __future__ import annotations
@@ -58,13 +59,23 @@ class Obstacle:
         name: non-empty, unique among the obstacles and the robot's collision geometries of one
             :class:`~qpreach.CollisionAvoidance` (pairs name it).
         shape: a ``coal.CollisionGeometry`` (see :data:`SHAPES`); the obstacle keeps it as given.
-        placement: a ``pin.SE3`` or a 4×4 homogeneous matrix, a proper rigid transform.
+        placement: a ``pin.SE3`` or a 4×4 homogeneous matrix, a proper rigid transform: in the world, or in
+            ``frame``.
+        frame: ``None`` for an obstacle fixed in the world; the name of a robot frame for an object the robot holds
+            (it moves with that frame, and counts as part of the robot: checked against the obstacles always, against
+            the body with self-collision; checked when given to :class:`~qpreach.CollisionAvoidance`).
 
     Raises:
         InvalidObstacleError: a bad name, a shape that is not a coal geometry, a placement that is not an SE(3).
     """
 
-    def __init__(self, name: str, shape: coal.CollisionGeometry, placement: pin.SE3 | npt.ArrayLike) -> None:
+    def __init__(
+        self,
+        name: str,
+        shape: coal.CollisionGeometry,
+        placement: pin.SE3 | npt.ArrayLike,
+        frame: str | None = None,
+    ) -> None:
         if not isinstance(name, str) or not name:
             raise InvalidObstacleError(f"obstacle name must be a non-empty string, got {name!r}")
         if not isinstance(shape, coal.CollisionGeometry):
@@ -72,22 +83,29 @@ class Obstacle:
                 f"obstacle {name!r}: shape must be a coal collision geometry ({_CHOICES}), "
                 f"got {type(shape).__name__}"
             )
+        if frame is not None and (not isinstance(frame, str) or not frame):
+            raise InvalidObstacleError(
+                f"obstacle {name!r}: frame must be a robot frame's name or None, got {frame!r}"
+            )
         self.name = name
         self.shape = shape
+        self.frame = frame
         self.placement = as_se3(placement, f"placement of obstacle {name!r}", InvalidObstacleError)
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain data: ``name``, ``placement`` (4×4, world, m) and the shape (see the module's table)."""
+        """Plain data: ``name``, the shape (see the module's table), ``frame`` for a held object, ``placement``
+        (4×4, m: in the world, or in ``frame``)."""
+        held = {} if self.frame is None else {"frame": self.frame}
         return {
             "name": self.name,
             **describe_shape(self.shape),
+            **held,
             "placement": self.placement.homogeneous.tolist(),
         }
 
     def __repr__(self) -> str:
-        return (
-            f"Obstacle({self.name!r}, {type(self.shape).__name__}, at {self.placement.translation.tolist()})"
-        )
+        where = "" if self.frame is None else f" in {self.frame!r}"
+        return f"Obstacle({self.name!r}, {type(self.shape).__name__}, at {self.placement.translation.tolist()}{where})"
 
 
 def describe_shape(shape: coal.CollisionGeometry) -> dict[str, Any]:

@@ -268,7 +268,7 @@ def mujoco_collision_model(robot: qr.Robot, collision: Any) -> mujoco.MjModel:
         spec = mujoco.MjSpec.from_string(kinematic_urdf(robot.urdf))
     except ValueError as exc:
         raise RobotLoadError(f"MuJoCo cannot compile the URDF of {robot.name!r}: {exc}") from None
-    obstacles = {o.name for o in collision.obstacles}
+    obstacles = {o.name for o in collision.obstacles if o.frame is None}
     for obj in collision.geometry.geometryObjects:
         if obj.name in obstacles:
             body, placement = spec.worldbody, obj.placement

@@ -8,6 +8,7 @@
 - :func:`sweep_maps`: LI of tests 1 and 2 over the (threshold, max_damping) grid with the tuning marked.
 - :func:`release_comparison`: one movement tracked with several release mechanisms: path, speed, σ and α.
 - :func:`placement_maps`: experiment 3's LI per movement over a slice of table placements.
+- :func:`collision_clearance`: paths among the obstacles of a motion, and its smallest distance over time.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from scipy.spatial import ConvexHull
 
 from . import metrics
 from .atomic import atomic_path
@@ -326,4 +328,81 @@ def release_comparison(
     fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.suptitle(title or "release of what the filter holds back", fontsize=11)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return fig
+
+
+def _outline(shape: dict[str, Any], placement: np.ndarray, h: int, v: int, sign: float) -> np.ndarray | None:
+    """The corners (k, 2) of a box obstacle (``Obstacle.as_dict`` form, ``placement`` 4×4) projected on a view,
+    in outline order; ``None`` for other shapes."""
+    if shape.get("shape") != "box":
+        return None
+    half = 0.5 * np.asarray(shape["size"])
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    corners = (placement[:3, :3] @ (signs * half).T).T + placement[:3, 3]
+    points = np.column_stack([sign * corners[:, h], corners[:, v]])
+    hull = ConvexHull(points)
+    return points[np.r_[hull.vertices, hull.vertices[0]]]
+
+
+def collision_clearance(motion: Motion, frames: Sequence[str], view: str = "side", title: str = "") -> Any:
+    """A motion among obstacles: the paths of ``frames`` with the box obstacles (``meta["obstacles"]``; a held one
+    drawn at the start, at the steps of the smallest distance and at the end), and the smallest distance of the
+    pairs within detection distance over time, with the minimum distance and the pairs whose row binds."""
+    plt = _pyplot()
+    h, sign, v, hlabel, vlabel = VIEWS[view]
+    obstacles = motion.meta.get("obstacles", [])
+    log = motion.meta.get("collision")
+    if log is None:
+        raise MotionFileError("this motion has no collision record (tracked without CollisionAvoidance)")
+    fig, (ax, right) = plt.subplots(1, 2, figsize=(12.0, 5.0), gridspec_kw={"width_ratios": [1.1, 1]})
+    distance = np.array([np.nan if d is None else d for d in log["distance"]])
+    tightest = int(np.nanargmin(distance)) if np.isfinite(distance).any() else 0
+    for obstacle in obstacles:
+        if "frame" not in obstacle:
+            outline = _outline(obstacle, np.asarray(obstacle["placement"]), h, v, sign)
+            if outline is not None:
+                ax.fill(outline[:, 0], outline[:, 1], color="0.75", alpha=0.6, lw=0)
+                ax.annotate(obstacle["name"], outline.mean(axis=0), fontsize=8, ha="center", color="0.3")
+            continue
+        poses = np.concatenate(
+            [motion.rotations(obstacle["frame"]), motion.positions(obstacle["frame"])[..., None]], 2
+        )
+        for n, (k, alpha) in enumerate(((0, 0.9), (tightest, 0.45), (len(motion.t) - 1, 0.9))):
+            world = np.vstack([poses[k], [0.0, 0.0, 0.0, 1.0]]) @ np.asarray(obstacle["placement"])
+            outline = _outline(obstacle, world, h, v, sign)
+            if outline is not None:
+                ax.plot(outline[:, 0], outline[:, 1], color="tab:brown", lw=1.2, alpha=alpha,
+                        label=f"{obstacle['name']} (held: start, closest, end)" if n == 0 else None)  # fmt: skip
+    for frame in frames:
+        p = motion.positions(frame)
+        ax.plot(sign * p[:, h], p[:, v], lw=1.6, label=frame)
+        ax.plot([sign * p[0, h], sign * p[-1, h]], [p[0, v], p[-1, v]], "k--", lw=0.7, alpha=0.6)
+    ax.set_xlabel(hlabel)
+    ax.set_ylabel(vlabel)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(f"paths ({view} view) among the obstacles; dashed: straight chords", fontsize=10)
+    t = motion.t[1:]
+    right.plot(t, 1e3 * distance, color="k", lw=1.4, label="smallest distance of the pairs within detection")
+    for limit, label, style in ((log["min_distance_m"][0], "minimum distance", "--"), (0.0, "contact", ":")):
+        right.axhline(1e3 * limit, color="tab:red", ls=style, lw=1.0, label=label)
+    binding: dict[str, np.ndarray] = {}
+    for k, contacts in enumerate(log["contacts"]):
+        for c in contacts:
+            if c[-1]:
+                name = " – ".join(log["pairs"][int(c[0])])
+                binding.setdefault(name, np.zeros(len(t), dtype=bool))[k] = True
+    order = sorted(binding, key=lambda n: -binding[n].sum())[:5]
+    for row, name in enumerate(order):
+        right.fill_between(t, 1e3 * log["detection_distance_m"][0] * (1.02 + 0.06 * row),
+                           1e3 * log["detection_distance_m"][0] * (1.06 + 0.06 * row), where=binding[name],
+                           step="mid", alpha=0.7, label=f"binds: {name}")  # fmt: skip
+    right.set_xlabel("time (s)")
+    right.set_ylabel("distance (mm)")
+    right.grid(alpha=0.3)
+    right.legend(fontsize=7, loc="lower right")
+    right.set_title("clearance and the rows that bind", fontsize=10)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
     return fig

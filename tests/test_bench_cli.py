@@ -53,3 +53,31 @@ def test_bench_bad_input_exits_2(capsys):
     assert "--steps" in capsys.readouterr().err
     assert main(["bench", "--solvers", "nosuch"]) == 2
     assert "unknown solver 'nosuch'" in capsys.readouterr().err
+
+
+def test_bench_times_the_collision_scenes_against_mink(tmp_path):
+    """On human23 the bench also times its collision scenes: each library without and with collision avoidance
+    (mink's CollisionAvoidanceLimit on the same geometry), the far scene with no row, the active one with rows."""
+    args = [
+        "bench",
+        "--steps",
+        "30",
+        "--warmup",
+        "2",
+        "--repeats",
+        "1",
+        "--robots",
+        "human23",
+        "--solvers",
+        "daqp",
+    ]
+    assert main([*args, "--no-figures", "--json", str(tmp_path / "b.json")]) == 0
+    report = json.loads((tmp_path / "b.json").read_text())
+    scenes = {row["scene"]: row for row in report["collisions"]}
+    assert set(scenes) == {"active", "far"}
+    for row in scenes.values():
+        for library in ("qpreach", "qpreach-collision", "mink", "mink-collision"):
+            assert row["libraries"][library]["median_us"] > 0
+        assert {"qpreach-collision/qpreach", "qpreach-collision/mink-collision"} <= set(row["ratios"])
+    assert scenes["far"]["libraries"]["qpreach-collision"]["rows_per_step"] == 0
+    assert scenes["active"]["libraries"]["qpreach-collision"]["steps_with_rows"] == 1

@@ -34,7 +34,7 @@ def results():
 
 
 def test_shipped_experiments():
-    assert available_experiments() == ["exp2", "exp3", "test1", "test2"]
+    assert available_experiments() == ["carry", "exp2", "exp3", "test1", "test2"]
 
 
 def test_test1_reaches_are_straight_with_bell_shaped_speed(results):

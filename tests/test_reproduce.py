@@ -191,21 +191,18 @@ def test_placement_map_marks_the_task_file_placement():
 
 
 def test_no_motion_penetrates_by_an_independent_coal_query(run):
-    """Every sample of every motion of the reproduction: coal's distance between every pair of the human's
-    capsules (built here from ``human23.capsules`` and Pinocchio's link placements) that are not on the same or
-    adjacent links and apart at ``rest``, and between every moving capsule and the task file's table (read here
-    with tomllib), is ≥ 0."""
+    """Every sample of every motion of the reproduction, the example included: coal's distance between every pair
+    of the human's capsules (built here from ``human23.capsules`` and Pinocchio's link placements) and the boxes
+    the task file has it hold, that are not on the same or adjacent links and apart at ``rest``, and between every
+    moving one of them and the task file's fixed boxes (read here with tomllib), is ≥ 0."""
     from qpreach.robots import human23
 
     _, out, _, _ = run
     tasks = TUNING_FILE.parent
     robot = qr.load_robot("human23")
     model, data = robot.model, robot.model.createData()
-    capsules = human23.capsules()
-    link = [model.getFrameId(c.body) for c in capsules]
-    joint = [model.frames[f].parentJoint for f in link]
 
-    def shape(c):  # the capsule in its own frame: coal's capsule runs along z, centred
+    def capsule(c):  # the capsule in its own frame: coal's capsule runs along z, centred
         length = float(np.linalg.norm(c.b - c.a))
         if length < 1e-9:
             return coal.Sphere(c.radius), pin.SE3(np.eye(3), c.a)
@@ -213,54 +210,74 @@ def test_no_motion_penetrates_by_an_independent_coal_query(run):
         rotation = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis).matrix()
         return coal.Capsule(c.radius, length), pin.SE3(rotation, 0.5 * (c.a + c.b))
 
-    shapes = [shape(c) for c in capsules]
-
-    def placements(q):
-        pin.framesForwardKinematics(model, data, q)
-        return [data.oMf[f] * local for f, (_, local) in zip(link, shapes, strict=True)]
-
     def distance(s1, m1, s2, m2):
         result = coal.DistanceResult()
         return coal.distance(s1, coal.Transform3s(m1.rotation, m1.translation), s2,
                              coal.Transform3s(m2.rotation, m2.translation), coal.DistanceRequest(), result)  # fmt: skip
 
-    def next_link_up(j):
-        j = model.parents[j]
-        while j and j not in joint:
-            j = model.parents[j]
-        return j
+    def smallest_distance(name: str) -> float:
+        body = [(model.getFrameId(c.body), *capsule(c)) for c in human23.capsules()]  # (frame, shape, local)
+        world = []
+        for spec in tomllib.loads((tasks / f"{name}.toml").read_text()).get("obstacle", []):
+            box, where = coal.Box(*spec["size_m"]), pin.SE3(np.eye(3), np.array(spec["position_m"]))
+            if "frame" in spec:
+                body.append((model.getFrameId(spec["frame"]), box, where))
+            else:
+                world.append((box, where))
+        joint = [model.frames[f].parentJoint for f, _, _ in body]
 
-    rest = placements(robot.q_rest)
-    pairs = [
-        (a, b)
-        for a in range(len(capsules))
-        for b in range(a + 1, len(capsules))
-        if (joint[a] or joint[b])
-        and joint[a] != joint[b]
-        and next_link_up(joint[a]) != joint[b]
-        and next_link_up(joint[b]) != joint[a]
-        and distance(shapes[a][0], rest[a], shapes[b][0], rest[b]) > 0.005
-    ]
-    assert len(pairs) > 50
-    tables = {}
-    for name in ("test1", "exp3"):
-        (spec,) = tomllib.loads((tasks / f"{name}.toml").read_text())["obstacle"]
-        tables[name] = (coal.Box(*spec["size_m"]), pin.SE3(np.eye(3), np.array(spec["position_m"])))
-    smallest = {}
-    for name in ("test1", "test2", "exp2", "exp3"):
-        motion = qr.Motion.load(out / f"{name}.npz")
+        def next_link_up(j):
+            j = model.parents[j]
+            while j and j not in joint:
+                j = model.parents[j]
+            return j
+
+        def placed(q):
+            pin.framesForwardKinematics(model, data, q)
+            return [data.oMf[f] * local for f, _, local in body]
+
+        rest = placed(robot.q_rest)
+        pairs = [
+            (a, b)
+            for a in range(len(body))
+            for b in range(a + 1, len(body))
+            if (joint[a] or joint[b])
+            and joint[a] != joint[b]
+            and next_link_up(joint[a]) != joint[b]
+            and next_link_up(joint[b]) != joint[a]
+            and distance(body[a][1], rest[a], body[b][1], rest[b]) > 0.005
+        ]
+        assert len(pairs) > 50
         worst = np.inf
-        for q in motion.q:
-            placed = placements(q)
+        for q in qr.Motion.load(out / f"{name}.npz").q:
+            where = placed(q)
             for a, b in pairs:
-                worst = min(worst, distance(shapes[a][0], placed[a], shapes[b][0], placed[b]))
-            if name in tables:
-                box, where = tables[name]
-                for a in range(len(capsules)):
-                    if joint[a]:
-                        worst = min(worst, distance(shapes[a][0], placed[a], box, where))
-        smallest[name] = worst
+                worst = min(worst, distance(body[a][1], where[a], body[b][1], where[b]))
+            for a in range(len(body)):
+                for box, fixed in world if joint[a] else ():
+                    worst = min(worst, distance(body[a][1], where[a], box, fixed))
+        return worst
+
+    smallest = {name: smallest_distance(name) for name in ("test1", "test2", "exp2", "exp3", "carry")}
     assert min(smallest.values()) >= 0.0, smallest
     report = json.loads((out / "results.json").read_text())
-    recorded = {e["name"]: e["clearance"] for e in report["experiments"]}
+    recorded = {e["name"]: e["clearance"] for e in report["experiments"] + report["examples"]}
     assert recorded == pytest.approx(smallest, abs=1e-6)
+
+
+def test_the_example_carries_the_box_onto_the_shelf(run):
+    """The two-handed carry: the right palm ends on its goal over the shelf, after a path that rises over the
+    shelf's edge (its highest point above the goal), the left hand holding its pose in the right hand's frame."""
+    _, out, _, _ = run
+    motion = qr.Motion.load(out / "carry.npz")
+    (movement,) = motion.movements
+    goal = np.array(movement.goals["right_hand"])
+    path = motion.positions("right_hand")
+    assert movement.reached and np.linalg.norm(path[-1] - goal[:3, 3]) < 1e-3
+    assert path[:, 2].max() > goal[2, 3] + 0.005  # over the edge, then down onto the shelf
+    assert [o["name"] for o in motion.meta["obstacles"]] == ["table", "shelf", "box"]
+    assert motion.meta["obstacles"][2]["frame"] == "right_hand"
+    assert (out / "carry.png").read_bytes().startswith(b"\x89PNG")
+    report = json.loads((out / "results.json").read_text())
+    (carry,) = report["examples"]
+    assert carry["relative_position_error"] < 2e-3 and carry["relative_orientation_error"] < 0.01

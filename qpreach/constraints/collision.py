@@ -157,24 +157,37 @@ class CollisionAvoidance(Constraint):
             )
         geometry = robot_geometry.clone()
         taken = {obj.name for obj in geometry.geometryObjects}
-        for obstacle in self.obstacles:
+        # held objects join the robot's geometry (on their frame's joint), the world's obstacles come last
+        held = [o for o in self.obstacles if o.frame is not None]
+        for obstacle in held + [o for o in self.obstacles if o.frame is None]:
             if obstacle.name in taken:
                 raise InvalidObstacleError(
                     f"obstacle name {obstacle.name!r} is already a geometry of robot {self.robot.name!r} or another "
                     "obstacle; give each obstacle its own name"
                 )
             taken.add(obstacle.name)
-            geometry.addGeometryObject(
-                pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement, obstacle.shape)
-            )
+            if obstacle.frame is None:
+                obj = pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement, obstacle.shape)
+            else:
+                frame_id = self.robot.frame_id(obstacle.frame)
+                frame = self.robot.model.frames[frame_id]
+                obj = pin.GeometryObject(
+                    obstacle.name,
+                    frame.parentJoint,
+                    frame_id,
+                    frame.placement * obstacle.placement,
+                    obstacle.shape,
+                )
+            geometry.addGeometryObject(obj)
+        self._n_world = len(self.obstacles) - len(held)
         return geometry
 
     def _pair_indices(self, pairs: Sequence[tuple[str, str]] | None) -> list[tuple[int, int]]:
-        n_robot = self.geometry.ngeoms - len(self.obstacles)
+        n_robot = self.geometry.ngeoms - self._n_world  # the robot's geometries and the objects it holds
         joint = [obj.parentJoint for obj in self.geometry.geometryObjects]
         moving = [k < n_robot and joint[k] != 0 for k in range(self.geometry.ngeoms)]
         if pairs is None:
-            out = [(a, n_robot + o) for o in range(len(self.obstacles)) for a in range(n_robot) if moving[a]]
+            out = [(a, n_robot + o) for o in range(self._n_world) for a in range(n_robot) if moving[a]]
             if self.self_collision:
                 out = self._self_pairs(n_robot, moving) + out
             if not out:
