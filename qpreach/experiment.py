@@ -270,6 +270,16 @@ def _check_keys(data: dict[str, Any], schema: dict[str, tuple[str, ...]], where:
                 )
 
 
+def _check_entry(spec: object, keys: tuple[str, ...], what: str, where: str) -> None:
+    """:class:`TaskFileError` unless ``spec`` (an entry of a list or table of a task file) is a table whose keys
+    are among ``keys`` (the first unknown one is named, with the valid keys)."""
+    if not isinstance(spec, dict):
+        raise TaskFileError(f"{where}: {what} must be a table, got {spec!r}")
+    unknown = sorted(set(spec) - set(keys))
+    if unknown:
+        raise TaskFileError(f"{where}: {what} has unknown key {unknown[0]!r}; valid keys: {', '.join(keys)}")
+
+
 def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
     """The tuning in ``path`` (default: the shipped ``tasks/tuning.toml``)."""
     path = task_file("tuning.toml") if path is None else Path(path)
@@ -407,13 +417,7 @@ def _obstacles(data: dict[str, Any], where: str) -> list[Obstacle]:
     entries = _get(data, "obstacle", list, where, [])
     out = []
     for k, spec in enumerate(entries):
-        if not isinstance(spec, dict):
-            raise TaskFileError(f"{where}: [[obstacle]] {k + 1} must be a table, got {spec!r}")
-        unknown = sorted(set(spec) - set(OBSTACLE_KEYS))
-        if unknown:
-            raise TaskFileError(
-                f"{where}: [[obstacle]] {k + 1} has unknown key {unknown[0]!r}; valid keys: {', '.join(OBSTACLE_KEYS)}"
-            )
+        _check_entry(spec, OBSTACLE_KEYS, f"[[obstacle]] {k + 1}", where)
         name = _get(spec, "name", str, where)
         shape = _get(spec, "shape", str, where)
         if shape not in OBSTACLE_SHAPES:
@@ -500,13 +504,7 @@ def _targets(data: dict[str, Any], where: str) -> dict[str, Target]:
         raise TaskFileError(f"{where}: no targets")
     out = {}
     for name, spec in table.items():
-        if not isinstance(spec, dict):
-            raise TaskFileError(f"{where}: target {name!r} must be a table, got {spec!r}")
-        unknown = sorted(set(spec) - set(TARGET_KEYS))
-        if unknown:
-            raise TaskFileError(
-                f"{where}: target {name!r} has unknown key {unknown[0]!r}; valid keys: {', '.join(TARGET_KEYS)}"
-            )
+        _check_entry(spec, TARGET_KEYS, f"target {name!r}", where)
         if "position_m" in spec:
             position = np.asarray(spec["position_m"], dtype=float)
             if position.shape != (3,):

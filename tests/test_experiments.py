@@ -19,6 +19,11 @@ PAPER_TEST2_BAND = (
 #: issue 11: as smooth as captured reaches (the kinesis upper quartile of dimensionless jerk, measured there
 #: with central differences), no 10 ms speed change above 10 % of the peak, joints at rest when a reach starts
 MAX_JERK, MAX_SPEED_CHANGE, MAX_FIRST_STEP_SPEED, MIN_CHORD = 150.0, 0.10, 0.5, 0.05
+#: a minimal tuning file, which the bad-input tests extend
+BASE_TUNING = (
+    "[filter]\nthreshold = 0.4\nmax_damping = 16\n[task]\nlength_scale_m_per_rad = 0.15\n"
+    "feedback_gain_per_s = 10\n[posture]\ngain_per_s = 2\ncost = 0.01\n"
+)
 
 
 @pytest.fixture(scope="module")
@@ -118,8 +123,7 @@ def test_unknown_task_file_keys_name_the_valid_keys(tmp_path):
         with pytest.raises(qr.TaskFileError, match=match):
             load_experiment(path)
     tuning = tmp_path / "tuning.toml"
-    base = "[filter]\nthreshold = 0.4\nmax_damping = 16\n[task]\nlength_scale_m_per_rad = 0.15\n"
-    base += "feedback_gain_per_s = 10\n[posture]\ngain_per_s = 2\ncost = 0.01\n"
+    base = BASE_TUNING
     for text, match in (
         (
             base + "[relase]\n",
@@ -291,8 +295,7 @@ def test_task_file_obstacles_relative_hand_and_collision_tuning(tmp_path):
         with pytest.raises(qr.TaskFileError, match=match):
             load_experiment(path)
     tuning = tmp_path / "tuning.toml"
-    base = "[filter]\nthreshold = 0.4\nmax_damping = 16\n[task]\nlength_scale_m_per_rad = 0.15\n"
-    base += "feedback_gain_per_s = 10\n[posture]\ngain_per_s = 2\ncost = 0.01\n"
+    base = BASE_TUNING
     for text, match in (
         ("[collision]\nmin_distance_m = -0.01\n", "min_distance must be a finite number of metres >= 0"),
         ("[collision]\ndetection_distance_m = 0.001\n", "must be greater than min_distance"),

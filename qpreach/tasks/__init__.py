@@ -5,10 +5,11 @@ Gains are rates in 1/s (:mod:`qpreach.tasks.gain`); costs weigh rows against eac
 """
 
 from .com_task import ComTask
-from .frame_task import FrameTask, TaskRows
+from .frame_task import FrameTask
 from .gain import check_rates, fraction_per_step
 from .posture_task import DEFAULT_POSTURE_GAIN, PostureTask
 from .relative_frame_task import RelativeFrameTask
+from .rows import RowTask, TaskRows, check_costs
 
 #: the task classes whose rows :class:`qpreach.IK` stacks
 ROW_TASKS = (FrameTask, RelativeFrameTask, ComTask)
@@ -20,7 +21,9 @@ __all__ = [
     "FrameTask",
     "PostureTask",
     "RelativeFrameTask",
+    "RowTask",
     "TaskRows",
+    "check_costs",
     "check_rates",
     "fraction_per_step",
 ]

@@ -18,13 +18,12 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ..exceptions import InvalidParameterError, InvalidTargetError
-from .frame_task import TaskRows, _costs
-from .gain import check_rates
+from .rows import RowTask, TaskRows, check_costs
 
 __all__ = ["ComTask"]
 
 
-class ComTask:
+class ComTask(RowTask):
     """Drive the robot's centre of mass toward a target position.
 
     Args:
@@ -35,35 +34,16 @@ class ComTask:
 
     #: no frame: the task measures the whole body
     frame = None
+    _gain_name = "ComTask gain"
 
     def __init__(self, cost: float | npt.ArrayLike = 1.0, gain: float = math.inf) -> None:
         self.gain = gain
-        self.cost = _costs(cost, "ComTask cost")
+        self.cost = check_costs(cost, "ComTask cost")
         index = np.flatnonzero(self.cost > 0.0)
         if index.size == 0:
             raise InvalidParameterError("ComTask has no rows: every cost is zero")
         self.rows = TaskRows(index=index, weight=self.cost[index])
         self.target: np.ndarray | None = None
-
-    @property
-    def gain(self) -> float:
-        """k > 0 (1/s), ``inf`` for the whole error in every step; assignable (validated)."""
-        return self._gain
-
-    @gain.setter
-    def gain(self, value: float) -> None:
-        rate = check_rates(value, "ComTask gain", zero=False)
-        if not isinstance(rate, float):
-            raise InvalidParameterError(f"ComTask gain must be one number of 1/s, got {value!r}")
-        self._gain = rate
-
-    @property
-    def dim(self) -> int:
-        """Number of rows this task adds to the stacked Jacobian."""
-        return int(self.rows.index.size)
-
-    has_position = True
-    has_orientation = False
 
     def set_target(self, position: npt.ArrayLike) -> None:
         """Set the target position of the centre of mass (world frame, m, shape ``(3,)``), validated."""

@@ -16,7 +16,6 @@ filter sees. Every row is in metres, the unit of the filter's threshold.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -24,29 +23,12 @@ import pinocchio as pin
 
 from ..exceptions import InvalidParameterError, InvalidTargetError
 from ..poses import as_se3
-from .gain import check_rates
+from .rows import RowTask, TaskRows, check_costs
 
-__all__ = ["FrameTask", "TaskRows"]
-
-
-class TaskRows(NamedTuple):
-    """Which of the 6 frame-Jacobian rows (vx, vy, vz, wx, wy, wz) a task uses, and their costs."""
-
-    index: np.ndarray  # int, selected rows of the 6×nv frame Jacobian
-    weight: np.ndarray  # cost of each selected row
+__all__ = ["FrameTask"]
 
 
-def _costs(value: float | npt.ArrayLike, name: str) -> np.ndarray:
-    try:
-        cost = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
-    except (TypeError, ValueError):
-        cost = np.full(3, np.nan)  # not numbers, or not 1 or 3 of them
-    if not np.all(np.isfinite(cost)) or np.any(cost < 0):
-        raise InvalidParameterError(f"{name} must be finite and >= 0 (scalar or 3 values), got {value!r}")
-    return cost
-
-
-class FrameTask:
+class FrameTask(RowTask):
     """Drive ``frame`` toward a target pose.
 
     Args:
@@ -73,16 +55,16 @@ class FrameTask:
         if not isinstance(frame, str) or not frame:
             raise InvalidParameterError(f"frame must be a non-empty frame name, got {frame!r}")
         self.gain = gain
-        beta = _costs(position_cost, "position_cost")
+        beta = check_costs(position_cost, "position_cost")
         if length_scale is not None:
             if orientation_cost is not None:
                 raise InvalidParameterError(
                     f"task on {frame!r}: give length_scale (orientation_cost = length_scale · position_cost) "
                     "or orientation_cost, not both"
                 )
-            delta = beta * _costs(length_scale, "length_scale (m/rad)")[0]
+            delta = beta * check_costs(length_scale, "length_scale (m/rad)")[0]
         else:
-            delta = _costs(0.0 if orientation_cost is None else orientation_cost, "orientation_cost")
+            delta = check_costs(0.0 if orientation_cost is None else orientation_cost, "orientation_cost")
         weight = np.concatenate([beta, delta])
         index = np.flatnonzero(weight > 0.0)
         if index.size == 0:
@@ -104,33 +86,6 @@ class FrameTask:
         # the step reads these every time: pin.SE3's properties convert to numpy on each access
         self._target_p = None if value is None else np.array(value.translation)
         self._target_R = None if value is None else np.array(value.rotation)
-
-    @property
-    def gain(self) -> float:
-        """k > 0 (1/s), ``inf`` for the whole error in every step; assignable (validated)."""
-        return self._gain
-
-    @gain.setter
-    def gain(self, value: float) -> None:
-        rate = check_rates(value, "task gain", zero=False)
-        if not isinstance(rate, float):
-            raise InvalidParameterError(f"task gain must be one number of 1/s, got {value!r}")
-        self._gain = rate
-
-    @property
-    def dim(self) -> int:
-        """Number of rows this task adds to the stacked Jacobian."""
-        return int(self.rows.index.size)
-
-    @property
-    def has_position(self) -> bool:
-        """Whether the task has position rows."""
-        return bool(np.any(self.rows.index < 3))
-
-    @property
-    def has_orientation(self) -> bool:
-        """Whether the task has orientation rows."""
-        return bool(np.any(self.rows.index >= 3))
 
     def set_target(self, target: pin.SE3 | npt.ArrayLike) -> None:
         """Set the target pose (world frame): a ``pin.SE3`` or a 4×4 matrix, validated."""

@@ -25,15 +25,14 @@ import pinocchio as pin
 
 from ..exceptions import InvalidParameterError, InvalidTargetError
 from ..poses import as_se3
-from .frame_task import TaskRows, _costs
-from .gain import check_rates
+from .rows import RowTask, TaskRows, check_costs
 
 __all__ = ["RelativeFrameTask"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-class RelativeFrameTask:
+class RelativeFrameTask(RowTask):
     """Drive the pose of ``frame`` expressed in ``root`` toward a target.
 
     Args:
@@ -43,6 +42,8 @@ class RelativeFrameTask:
         orientation_cost: δ ≥ 0, scalar or per axis of ``root`` (m/rad); default 0 (no orientation rows).
         gain: k > 0 (1/s); the default ``inf`` asks for the whole error in every step.
     """
+
+    _gain_name = "RelativeFrameTask gain"
 
     def __init__(
         self,
@@ -61,8 +62,8 @@ class RelativeFrameTask:
             raise InvalidParameterError(f"RelativeFrameTask: frame and root are both {frame!r}")
         self.frame, self.root = frame, root
         self.gain = gain
-        beta = _costs(position_cost, "position_cost")
-        delta = _costs(orientation_cost, "orientation_cost")
+        beta = check_costs(position_cost, "position_cost")
+        delta = check_costs(orientation_cost, "orientation_cost")
         weight = np.concatenate([beta, delta])
         index = np.flatnonzero(weight > 0.0)
         if index.size == 0:
@@ -72,31 +73,6 @@ class RelativeFrameTask:
         self.rows = TaskRows(index=index, weight=weight[index])
         self.position_cost, self.orientation_cost = beta, delta
         self.target: pin.SE3 | None = None
-
-    @property
-    def gain(self) -> float:
-        """k > 0 (1/s), ``inf`` for the whole error in every step; assignable (validated)."""
-        return self._gain
-
-    @gain.setter
-    def gain(self, value: float) -> None:
-        rate = check_rates(value, "RelativeFrameTask gain", zero=False)
-        if not isinstance(rate, float):
-            raise InvalidParameterError(f"RelativeFrameTask gain must be one number of 1/s, got {value!r}")
-        self._gain = rate
-
-    @property
-    def dim(self) -> int:
-        """Number of rows this task adds to the stacked Jacobian."""
-        return int(self.rows.index.size)
-
-    @property
-    def has_position(self) -> bool:
-        return bool(np.any(self.rows.index < 3))
-
-    @property
-    def has_orientation(self) -> bool:
-        return bool(np.any(self.rows.index >= 3))
 
     def set_target(self, target: pin.SE3 | npt.ArrayLike) -> None:
         """Set the target pose of ``frame`` in ``root`` (a ``pin.SE3`` or a 4×4 matrix, m), validated."""
