@@ -305,3 +305,19 @@ def test_task_file_obstacles_relative_hand_and_collision_tuning(tmp_path):
         with pytest.raises(qr.TaskFileError, match=match):
             load_tuning(tuning)
     assert load_tuning().collision.self_collision  # the shipped tuning avoids the body's own capsules
+
+
+def test_without_self_collision_the_forearm_passes_through_the_abdomen():
+    """What self-collision changes in experiment 3 (README "The table and the body"): tracked without collision
+    avoidance, the right forearm passes more than 3 cm into the abdomen on the cross-body reaches to D, and the
+    upper arm more than 5 cm on A→F."""
+    from qpreach.experiment import CollisionTuning
+
+    exp = load_experiment("exp3")
+    table = exp.obstacles
+    exp.obstacles = []
+    free = run_experiment(exp, load_tuning()._replace(collision=CollisionTuning(self_collision=False)))
+    check = qr.CollisionAvoidance(free.motion.load_robot(), table)
+    depth = np.array([check.distances(q) for q in free.motion.q]).min(axis=0)
+    by_pair = dict(zip(check.pairs, depth, strict=True))
+    assert by_pair["abdomen", "right_forearm"] < -0.03 and by_pair["abdomen", "right_upper_arm"] < -0.05
