@@ -66,7 +66,7 @@ def test_bench_times_the_collision_scenes_against_mink(tmp_path):
         "2",
         "--repeats",
         "1",
-        "--robots",
+        "--scenes",
         "human23",
         "--solvers",
         "daqp",
