@@ -86,10 +86,12 @@ def hand_paths(
             shade = color if studied is None else ("tab:red" if name else "k")
             ax.plot(x, p[:, v], color=shade, lw=2.2 if name else 1.4, label=label if first else None)
             ax.plot([x[0], x[-1]], [p[0, v], p[-1, v]], color=shade, lw=0.8, ls="--", alpha=0.7)
-            if name:  # named at its middle, where the paper's figures show the studied movement
-                mid = len(x) // 2
-                ax.annotate(f"{name}: {movement.label}", (x[mid], p[mid, v]), fontsize=8, color=shade,
-                            xytext=(0, 8), textcoords="offset points", ha="center")  # fmt: skip
+            if (
+                name
+            ):  # named where it leaves its chord most (where its LI is measured), on the side it bows to
+                where, away = _bow(np.column_stack([x, p[:, v]]))
+                ax.annotate(f"{name}: {movement.label}", where, fontsize=8, color=shade, ha="center",
+                            va="center", xytext=14 * away, textcoords="offset points")  # fmt: skip
             else:
                 ax.annotate(movement.label, (x[-1], p[-1, v]), fontsize=7, color=shade, xytext=(3, 3),
                             textcoords="offset points")  # fmt: skip
@@ -101,6 +103,16 @@ def hand_paths(
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title or f"hand paths ({view} view); dashed: straight chords", fontsize=10)
     return fig
+
+
+def _bow(path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The point of a 2-D ``path`` farthest from its chord, and the unit vector from the chord toward it (the
+    chord's left normal when the path is straight)."""
+    chord = path[-1] - path[0]
+    normal = np.array([-chord[1], chord[0]]) / max(float(np.linalg.norm(chord)), 1e-12)
+    offsets = (path - path[0]) @ normal
+    k = int(np.argmax(np.abs(offsets)))
+    return path[k], normal * (1.0 if offsets[k] >= 0.0 else -1.0)
 
 
 def _against_minimum_jerk(
