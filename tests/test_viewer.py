@@ -178,14 +178,20 @@ def test_track_measures_each_movement(files):
     np.testing.assert_allclose(track.positions, positions, atol=1e-12)
     assert [m.label for m in track.movements] == ["front", "up-left"]
     for view, record in zip(track.movements, motion.movements, strict=True):
-        path = positions[record.start : record.stop + 1]
+        window = slice(record.start, record.settle + 1)  # rest to rest, as `qpreach reproduce` measures
+        path, times = positions[window], motion.t[window]
         a, b = path[0], path[-1]
         along = np.clip((path - a) @ (b - a) / np.dot(b - a, b - a), 0, 1)
         distance = np.linalg.norm(path - (a + along[:, None] * (b - a)), axis=1).max()
         assert view.linearity_index == pytest.approx(100 * distance / np.linalg.norm(b - a), rel=1e-9)
-        assert view.dr_max == pytest.approx(
-            qr.metrics.max_geodesic_distance(rotations[record.start : record.stop + 1]), rel=1e-9
+        assert view.dr_max == pytest.approx(qr.metrics.max_geodesic_distance(rotations[window]), rel=1e-9)
+        # smoothness beside LI and dr_max: the metric functions on the same samples
+        assert view.dimensionless_jerk == pytest.approx(qr.metrics.dimensionless_jerk(times, path), rel=1e-9)
+        assert view.sparc == pytest.approx(
+            qr.metrics.sparc(times, qr.metrics.speed_profile(times, path)), rel=1e-9
         )
+        assert view.max_speed_change == pytest.approx(qr.metrics.max_speed_change(times, path), rel=1e-9)
+        assert 0 < view.max_speed_change < 1 and view.sparc < 0 and view.dimensionless_jerk > np.sqrt(360) - 1
         np.testing.assert_allclose(view.chord[1], np.asarray(record.goals["right_hand"])[:3, 3])
     assert track.movement_index(0) == 0
     assert track.movement_index(motion.movements[1].start + 1) == 1
@@ -359,8 +365,12 @@ def test_a_position_task_shows_no_orientation_metrics(tmp_path):
         ]  # no angular speed against a reference the task never asked for
         viewer.show(track.movements[1].start + 2)
         assert viewer.boxes._handles == []  # no rotation boxes
-        row = viewer.metrics.content.splitlines()[2].split("|")
-        assert row[4].strip() == "–"  # dr_max
+        rows = {
+            r.split("|")[1].strip(): r.split("|")[2].strip()
+            for r in viewer.metrics.content.splitlines()[2:]
+            if r.startswith("|")
+        }
+        assert rows["dr_max"] == "–" and rows["LI %"] != "–"  # a column per track, a row per metric
 
 
 def test_a_capture_file_given_as_a_motion_says_what_it_is(tmp_path):
@@ -734,7 +744,14 @@ def test_navigator_lists_movements_and_jumps_to_one(page_and_viewer):
     dismiss_notifications(page)
     viewer.show(0)
     second = viewer.tracks[0].movements[1]
-    option = f"2. up-left · LI {second.linearity_index:.2f} % · dr_max {second.dr_max:.3f}"
+    option = (
+        (
+            f"2. up-left · LI {second.linearity_index:.2f} % · dr_max {second.dr_max:.3f} · "
+            f"DLJ {second.dimensionless_jerk:.0f} · SPARC {second.sparc:.2f} · Δv {100 * second.max_speed_change:.1f} %"
+        )
+        .replace("-", "−")
+        .replace("up−left", "up-left")
+    )
     assert list(viewer.navigator.dropdown.options)[1] == option
     page.get_by_role("combobox", name="Movement").click()  # Mantine's select: its input, then the option
     page.get_by_role("option", name=option).click()

@@ -85,6 +85,8 @@ def test_the_capture_is_measured_as_qpreach_analyze_measures_it(recording):
     for view, movement in zip(loaded.track.movements, accepted, strict=True):
         assert view.linearity_index == pytest.approx(movement.metrics["linearity_index"], rel=1e-9)
         assert view.duration == pytest.approx(movement.metrics["duration"], rel=1e-9)
+        for key in ("dimensionless_jerk", "sparc", "max_speed_change"):  # smoothness beside LI
+            assert getattr(view, key) == pytest.approx(movement.metrics[key], rel=1e-9), key
     # "reach": its first movement starts with the motion's first one, whatever the capture's clock said
     assert loaded.track.movements[0].t_start == pytest.approx(recording["track"].movements[0].t_start)
     assert any(note.startswith("time shifted by -2.") for note in loaded.notes)
@@ -150,8 +152,12 @@ def test_the_page_draws_the_markers_beside_the_robot(recording):
             elbow = recording["motion"].positions("right_elbow")[sample]
             assert np.linalg.norm(drawn()[1] - elbow) < 1e-5  # the elbow marker on the model's elbow
             # the capture's metrics beside the motion's, and what was done to it
-            row = next(line for line in viewer.metrics.content.splitlines() if line.startswith("| trial |"))
-            assert "movement 1 (1/" in row
+            table = [
+                line.split("|")[1:-1] for line in viewer.metrics.content.splitlines() if line.startswith("|")
+            ]
+            column = [cell.strip() for cell in table[0]].index("trial")  # a column per track
+            movement = next(row for row in table if row[0].strip() == "movement")
+            assert movement[column].strip().startswith("movement 1 (1/")
             page.get_by_text("movement 1 (1/", exact=False).first.wait_for(state="visible", timeout=30_000)
             page.get_by_text("registered on hand → right_hand", exact=False).first.wait_for(state="visible")
 
@@ -173,6 +179,18 @@ def test_a_real_capture_with_occlusions_is_shown_and_measured_as_analyze_does():
         assert [v.linearity_index for v in captured.movements] == pytest.approx(
             [m.metrics["linearity_index"] for m in accepted], rel=1e-9
         )
+        for key in ("dimensionless_jerk", "sparc", "max_speed_change"):  # captured reaches' smoothness too
+            assert [getattr(v, key) for v in captured.movements] == pytest.approx(
+                [m.metrics[key] for m in accepted], rel=1e-9
+            ), key
+        viewer.show(viewer.timeline.index_at(captured.movements[0].t_start))
+        table = {
+            r.split("|")[1].strip(): r.split("|")[2].strip()
+            for r in viewer.metrics.content.splitlines()
+            if r.startswith("| ")
+        }
+        assert table["SPARC"] == f"{accepted[0].metrics['sparc']:.2f}".replace("-", "−")
+        assert table["dimensionless jerk"] == f"{accepted[0].metrics['dimensionless_jerk']:.0f}"
         np.testing.assert_array_equal(np.isnan(captured.speed), np.isnan(trial.speed))  # NaN where unfilled
         for index in range(0, len(viewer.timeline), 40):  # every instant can be drawn, occlusions too
             viewer.show(index)

@@ -151,7 +151,14 @@ def load_capture_track(
         movements=movements,
         meta={"kind": "captured", "file": str(path), "marker": hand, "trial": label},
     )
-    track = make_track(motion, name=path.stem, source=str(path), frame=hand, speed=trial.speed)
+    track = make_track(
+        motion,
+        name=path.stem,
+        source=str(path),
+        frame=hand,
+        speed=trial.speed,
+        measured=[m.metrics for m in accepted],  # what `qpreach analyze` reports for them
+    )
     return CaptureTrack(track, notes, problems)
 
 

@@ -1,4 +1,8 @@
-"""The movement navigator: a list of the chosen track's movements with their LI and dr_max, and ◀ / ▶.
+"""The movement navigator: a list of the chosen track's movements with their metrics, and ◀ / ▶.
+
+Each entry names the movement (and the paper's name for it, ``3.1``), its linearity index, ``dr_max`` and
+smoothness — dimensionless jerk (DLJ; √360 ≈ 19 for minimum jerk), SPARC (≈ −1.40) and the largest 10 ms
+speed change (Δv, % of the peak) — the numbers of :mod:`qpreach.metrics` that ``qpreach reproduce`` prints.
 
 Choosing a movement shows its first sample, which also sets the plots' window to it (they follow the chosen
 track's current movement). The list follows the timeline: it always shows the movement of the instant shown.
@@ -15,11 +19,31 @@ if TYPE_CHECKING:
     from .tracks import MovementView, Track
 
 
+def formatted(view: MovementView) -> dict[str, str]:
+    """The metrics of ``view`` as text: ``LI`` (%), ``dr_max``, ``DLJ``, ``SPARC``, ``Δv`` (%); ``–`` where
+    a metric is undefined."""
+
+    def text(value: float | None, spec: str, scale: float = 1.0) -> str:
+        return "–" if value is None else format(scale * value, spec).replace("-", "−")
+
+    return {
+        "LI": text(view.linearity_index, ".2f"),
+        "dr_max": text(view.dr_max, ".3f"),
+        "DLJ": text(view.dimensionless_jerk, ".0f"),
+        "SPARC": text(view.sparc, ".2f"),
+        "Δv": text(view.max_speed_change, ".1f", 100.0),
+    }
+
+
 def describe(number: int, view: MovementView) -> str:
-    """``"3. E→B · LI 0.22 % · dr_max 0.002"`` (``–`` where a metric is undefined)."""
-    li = "–" if view.linearity_index is None else f"{view.linearity_index:.2f} %"
-    dr = "–" if view.dr_max is None else f"{view.dr_max:.3f}"
-    return f"{number}. {view.label} · LI {li} · dr_max {dr}"
+    """``"6. C→E · paper 3.1 · LI 2.69 % · dr_max 0.009 · DLJ 119 · SPARC −1.40 · Δv 3.1 %"``."""
+    values = formatted(view)
+    paper = "" if view.paper is None else f" · paper {view.paper}"
+    unit = {"LI": " %", "Δv": " %"}
+    metrics = " · ".join(
+        f"{key} {value}{unit.get(key, '') if value != '–' else ''}" for key, value in values.items()
+    )
+    return f"{number}. {view.label}{paper} · {metrics}"
 
 
 class MovementNavigator:

@@ -24,8 +24,9 @@ if TYPE_CHECKING:
 
     from .tracks import Track
 
-#: Overlay names, in the order of their toggles in the page.
-OVERLAYS = ("hand path", "chord", "targets", "rotation boxes")
+#: Overlay names, in the order of their toggles in the page (the last four are drawn by :mod:`.boxes`,
+#: :mod:`.obstacles`, :mod:`.contacts` and :mod:`.sequence`).
+OVERLAYS = ("hand path", "chord", "targets", "rotation boxes", "obstacles", "near pairs", "paper's movements")
 CHORD_COLOR = (60, 60, 60)
 #: Longest stretch (s) of hand path drawn behind the hand.
 TRAIL = 10.0
@@ -130,7 +131,7 @@ class TrackOverlays:
             self._apply()
 
     def set_shown(self, overlay: str, shown: bool) -> None:
-        """Show or hide one of :data:`OVERLAYS` (``"rotation boxes"`` are drawn by :mod:`.boxes`)."""
+        """Show or hide one of :data:`OVERLAYS` (the path, chord and targets are drawn here)."""
         self.shown[overlay] = bool(shown)
         self._apply()
 

@@ -7,8 +7,14 @@
   orientation;
 - the singular values σᵢ of ``J L⁻ᵀ`` at each step with the filter threshold ε (``meta["ik"]["filter"]``);
 - the damping αᵢ the filter gave each singular direction;
+- the smallest distance (mm) of the pairs within detection distance at each step, with the minimum distance
+  ``d_s`` and the detection distance ``d_i`` (motions made with collision avoidance, :mod:`.contacts`; the
+  curve breaks where no pair is within ``d_i``);
 - one plot per chosen joint: its angle (°) with its position limits and the samples where it sat on a bound
   of the QP (:mod:`.joints`).
+
+The hand-over instants of a motion (``meta["handovers"]``: where the filter let a held direction go and the
+rest of the reach was re-planned) are dotted vertical lines on the speed and σ plots.
 
 Each plot covers the current movement of the chosen track (from its start to the end of its settling), or
 the whole timeline. Motions share the time axis of the :class:`~qpreach.viewer.timeline.SharedTimeline`;
@@ -45,6 +51,8 @@ if TYPE_CHECKING:
 
 CURSOR_COLOR = "#e03131"
 LIMIT_COLOR = "#868e96"
+#: Dash pattern (pixels) of the hand-over lines, and how much of black their track colour is mixed with.
+HANDOVER_DASH, HANDOVER_SHADE = [2, 3], 0.35
 #: Most instants sent per curve; longer windows are thinned (a plot is ~400 pixels wide).
 MAX_POINTS = 2000
 #: Plot width (pixels) the redraw period is matched to while playing: redrawing faster moves no pixel.
@@ -67,13 +75,30 @@ def with_cursor(
     Every series takes, at the inserted points, its value at the last sample at or before ``t`` (its first
     value before ``x`` starts); the cursor series is NaN (not drawn) everywhere else.
     """
-    j = int(np.searchsorted(x, t, side="right"))
-    at = max(j - 1, 0)
-    xs = np.concatenate([x[:j], [t, t], x[j:]])
-    out = [np.concatenate([y[:j], [y[at], y[at]], y[j:]]) for y in series]
-    cursor = np.full(xs.size, np.nan)
-    cursor[j : j + 2] = (low, high)
-    return (xs, *out, cursor)
+    return with_verticals(x, series, [([t], low, high)])
+
+
+def with_verticals(
+    x: np.ndarray, series: Sequence[np.ndarray], lines: Sequence[tuple[Sequence[float], float, float]]
+) -> tuple[np.ndarray, ...]:
+    """:func:`with_cursor` for several vertical lines: ``(x, *series, *verticals)``, one more series per
+    ``(times, low, high)`` of ``lines``, a segment from ``low`` to ``high`` at each of its ``times``.
+
+    Two points are inserted at each time; the curves hold their value there, every vertical series is NaN
+    except at its own points (uPlot draws each segment alone, and no vertical picks up another's values).
+    """
+    xs, curves = np.asarray(x, dtype=float), [np.asarray(y, dtype=float) for y in series]
+    verticals = [np.full(xs.size, np.nan) for _ in lines]
+    inserts = sorted((float(t), k) for k, (times, _, _) in enumerate(lines) for t in times)
+    for t, k in inserts:
+        j = int(np.searchsorted(xs, t, side="right"))
+        at = max(j - 1, 0)
+        xs = np.concatenate([xs[:j], [t, t], xs[j:]])
+        curves = [np.concatenate([y[:j], [y[at], y[at]], y[j:]]) for y in curves]
+        for m, (_, low, high) in enumerate(lines):
+            pair = [low, high] if m == k else [np.nan, np.nan]
+            verticals[m] = np.concatenate([verticals[m][:j], pair, verticals[m][j:]])
+    return (xs, *curves, *verticals)
 
 
 def with_margins(data: tuple[np.ndarray, ...], margin: float) -> tuple[np.ndarray, ...]:
@@ -110,11 +135,18 @@ def shade(rgb: Sequence[int], amount: float) -> str:
     return hex_color([round(c + (255 - c) * amount) for c in rgb])
 
 
-def line(label: str, color: str, dashed: bool = False, width: float = 2.0) -> dict[str, Any]:
-    """uPlot options of a curve."""
+def darker(rgb: Sequence[int], amount: float) -> str:
+    """``#rrggbb`` of ``rgb`` mixed with black by ``amount``."""
+    return hex_color([round(c * (1.0 - amount)) for c in rgb])
+
+
+def line(
+    label: str, color: str, dashed: bool = False, width: float = 2.0, dash: list[int] | None = None
+) -> dict[str, Any]:
+    """uPlot options of a curve (``dashed``: 6 px on, 4 off; ``dash``: another pattern)."""
     options: dict[str, Any] = {"label": label, "stroke": color, "width": width, "points": {"show": False}}
-    if dashed:
-        options["dash"] = [6, 4]
+    if dashed or dash:
+        options["dash"] = dash or [6, 4]
         options["width"] = 1.5
     return options
 
@@ -144,6 +176,8 @@ class Plot:
     series: tuple[dict[str, Any], ...] = field(default_factory=tuple)
     #: y range over the whole motion (see the module docstring)
     scale: tuple[float, float] | None = None
+    #: whether the plot marks the hand-over instants
+    handovers: bool = False
 
 
 class Plots:
@@ -168,7 +202,11 @@ class Plots:
         peak = float(minimum_jerk_velocity(0.5))  # the profile's largest value, at mid-movement
         self.plots = [
             Plot(
-                "hand speed", "m/s", self._speed, peak=lambda: peak * self._largest(lambda v: v.chord_length)
+                "hand speed",
+                "m/s",
+                self._speed,
+                peak=lambda: peak * self._largest(lambda v: v.chord_length),
+                handovers=True,
             )
         ]
         if any(t.angular_speed is not None for t in self.tracks):
@@ -181,15 +219,20 @@ class Plots:
                 )
             )
         if any(t.motion.sigma is not None for t in self.tracks):
-            self.plots.append(Plot("singular values σᵢ of J L⁻ᵀ, threshold ε", "σ", self._sigma))
+            self.plots.append(
+                Plot("singular values σᵢ of J L⁻ᵀ, threshold ε", "σ", self._sigma, handovers=True)
+            )
         if any(t.motion.alpha is not None for t in self.tracks):
             self.plots.append(Plot("filter damping αᵢ", "α", self._alpha))
+        if any(t.collision is not None for t in self.tracks):
+            self.plots.append(Plot("smallest distance within d_i, minimum d_s", "mm", self._distance))
         #: per track, its joints with one angle (none for captured markers)
         self.angle_joints = [angle_joints(t.robot) if t.robot is not None else {} for t in self.tracks]
         self.joint_plots: list[Plot] = []
         gui = server.gui
         gui.add_html(
-            f"<div style='font-size:0.8em'>dashed: minimum jerk, threshold ε, joint limits · "
+            f"<div style='font-size:0.8em'>dashed: minimum jerk, threshold ε, d_s, joint limits · "
+            f"dotted: hand-over · "
             f"<span style='color:{CURSOR_COLOR}'>│</span> now · click a legend entry to hide its curve</div>"
         )
         self.whole_toggle = gui.add_checkbox("Plot whole timeline", initial_value=False)
@@ -341,6 +384,34 @@ class Plots:
                 )
         return series
 
+    def _distance(self, x: np.ndarray, windows: list[np.ndarray], movements: list[int]) -> Curves:
+        """The smallest distance (mm) of each track recording collisions, its ``d_s`` and ``d_i``."""
+        series: Curves = []
+        for k, track in enumerate(self.tracks):
+            record = track.collision
+            if record is None:
+                continue
+            color = hex_color(track_color(k))
+            series.append((1e3 * self._column(k, record.distance, x, windows[k]), line(track.name, color)))
+            for label, value, stroke in (
+                ("d_s", record.min_distance, color),
+                ("d_i", record.detection_distance, LIMIT_COLOR),
+            ):
+                series.append((np.full(x.size, 1e3 * value), line(f"{track.name} {label}", stroke, True)))
+        return series
+
+    def handover_lines(self, plot: Plot, x: np.ndarray) -> list[tuple[np.ndarray, dict[str, Any]]]:
+        """Hand-over instants (s) inside ``x``'s span of every track that has some, with their series options."""
+        if not plot.handovers:
+            return []
+        lines = []
+        for k, track in enumerate(self.tracks):
+            if track.handovers.size:
+                inside = track.handovers[(track.handovers >= x[0]) & (track.handovers <= x[-1])]
+                color = darker(track_color(k), HANDOVER_SHADE)
+                lines.append((inside, line(f"{track.name} hand-over", color, dash=HANDOVER_DASH)))
+        return lines
+
     def _joint(self, name: str, x: np.ndarray, windows: list[np.ndarray], movements: list[int]) -> Curves:
         """The angle (°) of joint ``name`` in every track that has it, its limits, its bound-active samples."""
         series: Curves = []
@@ -408,13 +479,16 @@ class Plots:
         x, built, _ = self.curves(plot, index, movements)
         low, high = plot.scale or self._scale(plot)
         values = [y for y, _ in built] or [np.full(x.size, np.nan)]
-        data = with_cursor(x, values, float(self.timeline.times[index]), low, high)
+        handovers = self.handover_lines(plot, x)
+        verticals = [(times, low, high) for times, _ in handovers]
+        data = with_verticals(x, values, [*verticals, ([float(self.timeline.times[index])], low, high)])
         span = float(x[-1] - x[0]) or 1.0
         data = with_margins(data, X_MARGIN * span)
         series = (
             {"label": "t (s)"},
             *(s for _, s in built),
             *(() if built else (line("-", "#999999"),)),
+            *(s for _, s in handovers),
             line("now", CURSOR_COLOR, width=1.5),
         )
         return data, series, {"x": {"time": False}, "y": {"range": [low, high]}}

@@ -153,7 +153,7 @@ def save_picture(
 
 
 def _draw_chart(axes: Any, plots: Plots, chart: Any) -> None:
-    """One plot of the page in matplotlib: the same curves, dashes, dots and cursor."""
+    """One plot of the page in matplotlib: the same curves, dashes, dots, hand-overs and cursor."""
     x, curves, _ = plots.curves(chart, plots.index, plots.movements)
     for values, options in curves:
         color = options.get("stroke")
@@ -171,6 +171,9 @@ def _draw_chart(axes: Any, plots: Plots, chart: Any) -> None:
             axes.plot(
                 x, values, style, color=color, linewidth=options.get("width", 2) * 0.6, label=options["label"]
             )
+    for times, options in plots.handover_lines(chart, x):
+        for t in times:
+            axes.axvline(float(t), color=options["stroke"], linewidth=1.0, linestyle=":")
     axes.axvline(float(plots.timeline.times[plots.index]), color="#e03131", linewidth=1.0)
     axes.set_title(chart.title, fontsize=9)
     axes.set_xlabel("t (s)", fontsize=8)

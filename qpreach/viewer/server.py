@@ -24,11 +24,13 @@ import numpy as np
 
 from ..exceptions import QPReachError, ViewerError
 from .boxes import RotationBoxes
-from .camera import PRESETS, Framing, apply_pose, follow, frame_box, preset_direction
+from .camera import PRESETS, CameraPose, Framing, apply_pose, follow, frame_box, preset_direction
 from .captured import CaptureOptions, load_capture_track
+from .contacts import ContactLines
 from .joints import choose_joints, default_joints
 from .keyboard import add_keys, keys_markdown
-from .navigator import MovementNavigator
+from .navigator import MovementNavigator, formatted
+from .obstacles import ObstacleViews, fixed_points
 from .overlays import OVERLAYS, TrackOverlays
 from .plots import Plots, legend_html
 from .recording import FRAME_RATES, check_output, record_video, save_picture, video_instants
@@ -43,6 +45,7 @@ from .scene import (
     track_extent,
     track_node,
 )
+from .sequence import SequencePath
 from .timeline import SharedTimeline, TimelineControls
 from .tracks import Source, Track, load_tracks, number_repeated_names, one_line
 
@@ -55,6 +58,13 @@ DEFAULT_PORT = 8080
 VIDEO_SIZES = {"320 × 176": (176, 320), "640 × 352": (352, 640), "1280 × 720": (720, 1280)}
 #: Most joint plots shown at once.
 MAX_JOINT_PLOTS = 8
+#: Most hand-over marks on the slider that carry a label (more are drawn unlabelled).
+MAX_MARK_LABELS = 6
+#: What minimum jerk gives (closed forms, README "Metrics"): the reference of the table's smoothness rows.
+MINIMUM_JERK_NOTE = (
+    f"*minimum jerk: dimensionless jerk √360 ≈ {np.sqrt(360.0):.0f}, SPARC ≈ −1.40, "
+    f"10 ms Δv {100 * 0.01 * (10 / np.sqrt(3.0)) / 1.875:.1f} % over a 1 s reach*"
+)
 
 
 def _stderr(message: str) -> None:
@@ -166,9 +176,12 @@ class Viewer:
         self.robots = [self._add_robot(k, track) for k, track in enumerate(tracks)]
         self.overlays = [TrackOverlays(self.server, k, track) for k, track in enumerate(tracks)]
         self.boxes = RotationBoxes(self.server)
+        self._build_recorded_scene()
         self._extents = [self._extent(k, track) for k, track in enumerate(tracks)]
         self.floor = None
-        self.controls = TimelineControls(self.server, self.timeline, self._draw)
+        self.controls = TimelineControls(
+            self.server, self.timeline, self._draw, marks=self._handover_marks(), more=self._readout
+        )
         self._build_timeline_notes()
         self.navigator = MovementNavigator(self.server, tracks, self.jump)
         self._build_camera_controls()
@@ -212,6 +225,54 @@ class Viewer:
     def url(self) -> str:
         """Address of the page (``http://host:port``; an IPv6 host in brackets)."""
         return url_of(self.host, self.port)
+
+    def _build_recorded_scene(self) -> None:
+        """What the motions record besides their samples: obstacles, near pairs, the paper's movements."""
+        self.obstacles: list[ObstacleViews | None] = []
+        self.contacts: list[ContactLines | None] = []
+        self.sequences: list[SequencePath | None] = []
+        self._contact_samples: list[int | None] = [None] * len(self.tracks)
+        for k, track in enumerate(self.tracks):
+            base = track_node(k)
+            views = (
+                ObstacleViews(self.server, f"{base}/obstacles", track.obstacles) if track.obstacles else None
+            )
+            if views is not None:
+                self.errors.extend(f"{track.source}: {problem}" for problem in views.problems)
+            self.obstacles.append(views)
+            record = track.collision
+            self.contacts.append(
+                None
+                if record is None
+                else ContactLines(
+                    self.server, f"{base}/contacts", record.min_distance, record.detection_distance
+                )
+            )
+            self.sequences.append(
+                SequencePath(self.server, f"{base}/paper", track) if track.paper_movements else None
+            )
+
+    def _handover_marks(self) -> list[tuple[int, str]]:
+        """Slider marks at every track's hand-over instants."""
+        indices = sorted({self.timeline.index_at(float(t)) for track in self.tracks for t in track.handovers})
+        label = "hand-over" if len(indices) <= MAX_MARK_LABELS else ""
+        return [(index, label) for index in indices]
+
+    def _readout(self, index: int) -> str:
+        """The smallest distance at instant ``index`` of every track that records its near pairs."""
+        parts = []
+        for k, track in enumerate(self.tracks):
+            record = track.collision
+            if record is None:
+                continue
+            closest = record.closest(self.timeline.sample(k, index))
+            name = f"{track.name}: " if len(self.tracks) > 1 else ""
+            if closest is None:
+                parts.append(f"{name}no pair within {record.detection_distance * 1e3:.0f} mm")
+            else:
+                distance, pair = closest
+                parts.append(f"{name}smallest distance **{distance * 1e3:.1f} mm** ({pair})")
+        return " · ".join(parts)
 
     def _build_timeline_notes(self) -> None:
         gui = self.server.gui
@@ -264,8 +325,8 @@ class Viewer:
             return None
 
     def _extent(self, k: int, track: Track) -> tuple[np.ndarray, np.ndarray]:
-        """The box (m) that track ``k`` sweeps: its hand path, markers and robot geometry."""
-        points = [track.positions, *track.motion.markers.values()]
+        """The box (m) that track ``k`` sweeps: its hand path, markers, robot geometry and fixed obstacles."""
+        points = [track.positions, *track.motion.markers.values(), fixed_points(track.obstacles)]
         if self.robots[k] is not None:
             samples = [s for m in track.movements for s in (m.start, (m.start + m.stop) // 2, m.stop)]
             points.append(swept_corners(track.robot, track.motion.q, [0, *samples]))
@@ -306,10 +367,23 @@ class Viewer:
     def _build_overlay_controls(self) -> None:
         gui = self.server.gui
         with gui.add_folder("Overlays"):
-            rotations = any(t.rotations is not None for t in self.tracks)
-            self.overlay_toggles = {  # no box toggle when no task drives the orientation
+            present = {  # a toggle only for what some motion has
+                "rotation boxes": any(t.rotations is not None for t in self.tracks),
+                "obstacles": any(o is not None for o in self.obstacles),
+                "near pairs": any(c is not None for c in self.contacts),
+                "paper's movements": any(p is not None for p in self.sequences),
+            }
+            hints = {
+                "near pairs": "a line between the witness points of each pair within the detection distance, "
+                "red at d_s to green at d_i, thick where its row binds",
+                "paper's movements": "the sequence in black, the movements the paper studies in red",
+            }
+            self.overlay_toggles = {
                 name: gui.add_checkbox(
-                    name.capitalize(), initial_value=True, visible=name != "rotation boxes" or rotations
+                    name.capitalize(),
+                    initial_value=True,
+                    visible=present.get(name, True),
+                    hint=hints.get(name),
                 )
                 for name in OVERLAYS
             }
@@ -418,12 +492,33 @@ class Viewer:
                 robot.display(track.motion.q[sample])
         for overlay, sample, movement in zip(self.overlays, samples, movements, strict=True):
             overlay.update(sample, movement)
+        for k, sample in enumerate(samples):
+            self._pose_recorded(k, sample)
         if self.tracks:
             k = self.chosen_track
             self.boxes.show(k, self.tracks[k], movements[k], top=float(self._extents[k][1][2]))
             for client in self._following_clients():
                 self._follow(client, samples[k])
         return samples, movements
+
+    def _pose_recorded(self, k: int, sample: int) -> None:
+        """Held obstacles and near pairs of track ``k`` at ``sample`` (nothing sent for an unchanged sample)."""
+        if self._contact_samples[k] == sample:
+            return
+        self._contact_samples[k] = sample
+        track, views, lines = self.tracks[k], self.obstacles[k], self.contacts[k]
+        if views is not None and views.held:
+            motion = track.motion
+
+            def pose(frame: str) -> np.ndarray:
+                world = np.eye(4)
+                world[:3, :3] = motion.rotations(frame)[sample]
+                world[:3, 3] = motion.positions(frame)[sample]
+                return world
+
+            views.update(pose)
+        if lines is not None and track.collision is not None:
+            lines.show(track.collision.rows(sample))
 
     def _draw(self, index: int, force: bool = False) -> None:
         with self._lock, self.server.atomic():
@@ -445,14 +540,10 @@ class Viewer:
             self.index = index  # last: what is drawn is complete
 
     def _describe(self, movements: list[int]) -> str:
-        rows = [
-            "| motion | movement | LI % | dr_max | duration | final error |",
-            "|---|---|---|---|---|---|",
-        ]
+        """The table of the current movement of every track: one column per track."""
+        columns = []
         for track, m in zip(self.tracks, movements, strict=True):
             view = track.movements[m]
-            li = "–" if view.linearity_index is None else f"{view.linearity_index:.2f}"
-            dr = "–" if view.dr_max is None else f"{view.dr_max:.3f}"
             errors = []
             if view.final_position_error is not None:
                 errors.append(f"{view.final_position_error * 1e3:.2f} mm")
@@ -461,10 +552,31 @@ class Viewer:
             final = " / ".join(errors) or "–"
             if not view.reached:
                 final += " (not reached)"
-            rows.append(
-                f"| {track.name} | {view.label} ({m + 1}/{len(track.movements)}) | {li} | {dr} | "
-                f"{view.duration:.2f} s | {final} |"
+            values = formatted(view)
+            columns.append(
+                {
+                    "movement": f"{view.label} ({m + 1}/{len(track.movements)})",
+                    "paper": "–" if view.paper is None else f"**{view.paper}**",
+                    "LI %": values["LI"],
+                    "dr_max": values["dr_max"],
+                    "dimensionless jerk": values["DLJ"],
+                    "SPARC": values["SPARC"],
+                    "10 ms Δv %": values["Δv"],
+                    "duration": f"{view.duration:.2f} s",
+                    "final error": final,
+                }
             )
+        if not any(t.paper_movements for t in self.tracks):  # the row only when a motion names some
+            for column in columns:
+                column.pop("paper")
+        rows = [
+            "| | " + " | ".join(track.name for track in self.tracks) + " |",
+            "|---|" + "---|" * len(self.tracks),
+        ]
+        for key in columns[0]:
+            rows.append(f"| {key} | " + " | ".join(column[key] for column in columns) + " |")
+        rows.append("")
+        rows.append(MINIMUM_JERK_NOTE)
         return "\n".join(rows)
 
     def set_overlay(self, name: str, shown: bool) -> None:
@@ -472,6 +584,16 @@ class Viewer:
         with self._lock:
             if name == "rotation boxes":
                 self.boxes.set_visible(shown)
+            drawn = {
+                "obstacles": self.obstacles,
+                "near pairs": self.contacts,
+                "paper's movements": self.sequences,
+            }
+            if name in drawn:
+                for views in drawn[name]:
+                    if views is not None:
+                        views.set_shown(shown)
+                return
             for overlay in self.overlays:
                 overlay.set_shown(name, shown)
 
@@ -535,6 +657,12 @@ class Viewer:
         self._framing.request(client, frame_box(lower, upper, direction, fov, aspect))
         if client.client_id in self._following:
             self._follow(client)
+
+    def look(self, client: viser.ClientHandle, position: Sequence[float], look_at: Sequence[float]) -> None:
+        """Move ``client``'s camera to ``position``, looking at ``look_at`` (m, world; z up), as the presets do:
+        the pose is sent again until the browser reports it."""
+        pose = CameraPose(np.asarray(position, float), np.asarray(look_at, float), np.array([0.0, 0.0, 1.0]))
+        self._framing.request(client, pose)
 
     def hand_position(self, sample: int | None = None) -> np.ndarray:
         """World position (m) of the chosen track's hand at ``sample`` (default: the one shown), layout included."""

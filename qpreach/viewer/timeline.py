@@ -177,20 +177,33 @@ class TimelineControls:
 
     Moving the slider (in the page or by assigning :attr:`slider` ``.value``) calls ``show(index, False)``;
     pausing calls ``show(index, True)`` (a full redraw of what playback may have skipped). The readout sits
-    below the slider, where the slider's tooltip does not cover it. :attr:`folder` is the folder, for more
-    content.
+    below the slider, where the slider's tooltip does not cover it; ``more(index)`` adds to it (what the scene
+    shows at that instant). ``marks`` are ``(index, label)`` marks on the slider (the hand-overs). :attr:`folder`
+    is the folder, for more content.
     """
 
     def __init__(
-        self, server: viser.ViserServer, timeline: SharedTimeline, show: Callable[[int, bool], None]
+        self,
+        server: viser.ViserServer,
+        timeline: SharedTimeline,
+        show: Callable[[int, bool], None],
+        marks: Sequence[tuple[int, str]] = (),
+        more: Callable[[int], str] | None = None,
     ) -> None:
         self.timeline = timeline
         self._show = show
+        self._more = more
         gui = server.gui
         last = len(timeline) - 1
         with gui.add_folder("Timeline") as self.folder:
             self.slider = gui.add_slider(
-                "Sample", min=0, max=max(last, 1), step=1, initial_value=0, disabled=last == 0
+                "Sample",
+                min=0,
+                max=max(last, 1),
+                step=1,
+                initial_value=0,
+                disabled=last == 0,
+                marks=tuple((int(i), label) for i, label in marks) or None,
             )
             self.readout = gui.add_markdown(self.describe(0))
             self.play_button = gui.add_button("Play", hint="play / pause")
@@ -230,9 +243,11 @@ class TimelineControls:
             self.playback.loop = bool(self.loop.value)
 
     def describe(self, index: int) -> str:
-        """Markdown readout of instant ``index``: time (s) and sample number."""
+        """Markdown readout of instant ``index``: time (s) and sample number, then what ``more`` adds."""
         times = self.timeline.times
-        return f"**t = {times[index]:.3f} s** of {times[-1]:.3f} s · sample {index} / {len(times) - 1}"
+        text = f"**t = {times[index]:.3f} s** of {times[-1]:.3f} s · sample {index} / {len(times) - 1}"
+        extra = self._more(index) if self._more is not None else ""
+        return f"{text}  \n{extra}" if extra else text
 
     def seek(self, index: int) -> None:
         """Show instant ``index`` (moves the slider, which redraws the scene)."""

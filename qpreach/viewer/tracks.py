@@ -4,10 +4,16 @@ A :class:`Track` is a :class:`~qpreach.motion.Motion` prepared for display: the 
 for, else the first frame task of the IK that produced it, else the robot's end effector, else the first
 captured marker), its positions (m, world) at every sample, its orientations when the task drives them (a
 position-only task has no orientation to measure: no ``dr_max``, no rotation boxes, no angular speed), its
-hand speed (m/s) and angular speed (rad/s), and one :class:`MovementView` per movement with the linearity
-index and ``dr_max`` of :mod:`qpreach.metrics`. :func:`load_tracks` reads files or takes motions and
-collects, instead of raising, the reason each unreadable one was left out, so that the viewer can report it
-and keep serving.
+hand speed (m/s) and angular speed (rad/s), and one :class:`MovementView` per movement with the metrics of
+:mod:`qpreach.metrics` — linearity index, ``dr_max`` and the smoothness measures (dimensionless jerk, SPARC,
+largest 10 ms speed change) — measured as ``qpreach reproduce`` and ``qpreach analyze`` measure them: a
+simulated movement over its samples ``start … settle`` (:func:`qpreach.experiment.movement_result`), a
+captured one as its capture's analysis did. It also holds what the motion records beyond its samples: the
+paper's name of a movement (``meta["paper_movements"]``, e.g. ``{"C→E": "3.1"}``), the hand-over instants
+(``meta["handovers"]``), the obstacles (``meta["obstacles"]``) and the pairs within detection distance per step
+(``meta["collision"]``, :mod:`.contacts`). :func:`load_tracks` reads files or takes motions and collects,
+instead of raising, the reason each unreadable one was left out, so that the viewer can report it and keep
+serving.
 """
 
 from __future__ import annotations
@@ -22,9 +28,11 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import MotionFileError, QPReachError, UnknownFrameError
-from ..metrics import linearity_index, max_geodesic_distance, speed_profile
+from ..experiment import movement_result
+from ..metrics import MIN_CHORD, movement_metrics, speed_profile
 from ..motion import Motion
 from ..robot import Robot
+from .contacts import CollisionRecord, collision_record
 
 #: Motions may be given as files (``.npz`` written by :meth:`Motion.save`) or as loaded motions.
 Source = str | os.PathLike[str] | Motion
@@ -45,8 +53,12 @@ class MovementView:
     The moving part runs from ``start`` to ``stop`` (inclusive); the window shown in the plots runs on to
     ``settle``. ``chord`` holds the start position and the goal position of the hand (m, world): the goal of
     the reach when the motion records one for the hand frame, else the position at ``stop``.
-    ``linearity_index`` (%) and ``dr_max`` (``√2`` rad) are ``None`` where they are undefined (no
-    translation, or no orientation), with the reason in ``notes``.
+    ``linearity_index`` (%), ``dr_max`` (``√2`` rad), ``dimensionless_jerk``, ``sparc`` and
+    ``max_speed_change`` (fraction of the peak speed) are those of :func:`qpreach.metrics.movement_metrics`
+    (see the module docstring for the samples measured), ``None`` where they are undefined (a chord under
+    1 cm, no orientation, too few samples). ``paper`` is the name the paper gives the movement (``"3.1"``), if
+    any. ``rotation_angle`` (rad) is the hand's rotation from ``start`` to ``stop`` (the angular-speed
+    reference's amplitude).
     """
 
     label: str
@@ -65,6 +77,10 @@ class MovementView:
     final_orientation_error: float | None = None
     reached: bool = True
     approach: bool = False
+    dimensionless_jerk: float | None = None
+    sparc: float | None = None
+    max_speed_change: float | None = None
+    paper: str | None = None
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -96,6 +112,10 @@ class Track:
         angular_speed: ``(T,)`` norm of the hand's angular velocity (rad/s), ``None`` for markers.
         movements: one view per movement (the whole motion when the file records none).
         threshold: the σ filter threshold ε of the IK (``meta["ik"]["filter"]["threshold"]``), if any.
+        handovers: times (s, the motion's clock) of the steps at which the filter handed a held direction
+            back to the re-planned reach (``meta["handovers"]``, recorded per movement from its start).
+        obstacles: the obstacles the motion avoided (``meta["obstacles"]``, :meth:`qpreach.Obstacle.as_dict`).
+        collision: the pairs within detection distance at each step (``meta["collision"]``), if recorded.
     """
 
     name: str
@@ -112,6 +132,9 @@ class Track:
     threshold: float | None
     captured: bool = False
     notes: list[str] = field(default_factory=list)
+    handovers: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    obstacles: list[dict[str, Any]] = field(default_factory=list)
+    collision: CollisionRecord | None = None
 
     def __post_init__(self) -> None:
         self._starts = np.array([m.start for m in self.movements])
@@ -120,6 +143,11 @@ class Track:
     def t(self) -> np.ndarray:
         """Sample times ``(T,)`` (s)."""
         return self.motion.t
+
+    @property
+    def paper_movements(self) -> list[int]:
+        """Indices in :attr:`movements` of the movements the paper names (its 3.1, 3.2, ...)."""
+        return [m for m, view in enumerate(self.movements) if view.paper is not None]
 
     def movement_index(self, sample: int) -> int:
         """Index in :attr:`movements` of the movement shown at ``sample``: the last one started by then."""
@@ -187,13 +215,20 @@ def _motion_name(motion: Motion, k: int) -> str:
 
 
 def make_track(
-    motion: Motion, name: str, source: str = "", frame: str | None = None, speed: np.ndarray | None = None
+    motion: Motion,
+    name: str,
+    source: str = "",
+    frame: str | None = None,
+    speed: np.ndarray | None = None,
+    measured: list[dict[str, Any] | None] | None = None,
 ) -> Track:
     """Prepare ``motion`` for display (hand frame, trajectories, movements and metrics).
 
     ``frame`` (a frame of the robot, or a marker) overrides the default hand frame; if the motion has no such
     frame, the default is shown and :attr:`Track.notes` says why. ``speed`` (m/s, one per sample) replaces
     the central differences of the hand path (a capture's, differentiated where its gaps were conditioned).
+    ``measured`` gives, per movement record, the metrics measured elsewhere (a capture's analysis, the
+    dictionaries of :func:`qpreach.metrics.movement_metrics`); otherwise the track measures them.
     """
     if motion.t.size < 2:
         raise _error(source or name, f"has {motion.t.size} sample(s); the viewer needs at least 2")
@@ -211,6 +246,7 @@ def make_track(
     positions = np.asarray(motion.positions(frame), dtype=float)
     rotations = np.asarray(motion.rotations(frame), dtype=float) if has_orientation else None
     threshold = motion.meta.get("ik", {}).get("filter", {}).get("threshold")
+    movements = _movements(motion, frame, positions, rotations, measured)
     return Track(
         name=name,
         source=source or name,
@@ -222,10 +258,13 @@ def make_track(
         rotations=rotations,
         speed=speed_profile(motion.t, positions) if speed is None else np.asarray(speed, dtype=float),
         angular_speed=None if rotations is None else angular_speed(motion.t, rotations),
-        movements=_movements(motion, frame, positions, rotations),
+        movements=movements,
         threshold=None if threshold is None else float(threshold),
         captured=robot is None,
         notes=notes,
+        handovers=handover_times(motion),
+        obstacles=list(motion.meta.get("obstacles", [])),
+        collision=collision_record(motion.meta.get("collision"), motion.t.size - 1),
     )
 
 
@@ -284,14 +323,34 @@ def angular_speed(times: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     return angles / (t[hi] - t[lo])
 
 
+def handover_times(motion: Motion) -> np.ndarray:
+    """Times (s, the motion's clock) of its hand-overs: ``meta["handovers"]`` records each as the movement's
+    label and the time since that movement's start; the records come in the order of the movements."""
+    movements = motion.movements
+    times, m = [], 0
+    for record in motion.meta.get("handovers", []) or []:
+        while m < len(movements) and movements[m].label != record.get("movement"):
+            m += 1
+        if m == len(movements):  # a record that names no movement (left from an interrupted reach)
+            break
+        start = min(max(int(movements[m].start), 0), motion.t.size - 1)
+        times.append(float(motion.t[start]) + float(record.get("time", 0.0)))
+    return np.array(times)
+
+
 def _movements(
-    motion: Motion, frame: str, positions: np.ndarray, rotations: np.ndarray | None
+    motion: Motion,
+    frame: str,
+    positions: np.ndarray,
+    rotations: np.ndarray | None,
+    measured: list[dict[str, Any] | None] | None,
 ) -> list[MovementView]:
     t = motion.t
     last = t.size - 1
     records: list[Any] = motion.movements or [None]
+    paper = dict(motion.meta.get("paper_movements", {}) or {})
     views = []
-    for record in records:
+    for k, record in enumerate(records):
         if record is None:  # a motion without movement records is shown as one movement
             label, start, stop, settle, goals = "whole motion", 0, last, last, {}
         else:
@@ -303,42 +362,50 @@ def _movements(
             )
         goal = np.asarray(goals[frame], dtype=float) if frame in goals else None
         end = goal[:3, 3] if goal is not None else positions[stop]
+        settle = max(settle, stop)
         view = MovementView(
             label=label,
             start=start,
             stop=stop,
-            settle=max(settle, stop),
+            settle=settle,
             t_start=float(t[start]),
             t_stop=float(t[stop]),
-            t_settle=float(t[max(settle, stop)]),
+            t_settle=float(t[settle]),
             chord=np.stack([positions[start], end]),
             goal=goal,
             linearity_index=None,
             dr_max=None,
             rotation_angle=None,
+            paper=None if record is None else paper.get(record.label),
         )
         if record is not None:
             view.final_position_error = record.final_position_error
             view.final_orientation_error = record.final_orientation_error
             view.reached = record.reached
             view.approach = record.approach
-        _measure(
-            view, positions[start : stop + 1], None if rotations is None else rotations[start : stop + 1]
-        )
+        if measured is not None:
+            values = measured[k]
+        elif record is not None and motion.robot is not None:  # as `qpreach reproduce` and `analyze` do
+            values = movement_result(motion, record, frame, rotations is not None)
+        else:
+            window = slice(start, settle + 1)
+            values = movement_metrics(t[window], positions[window], _part(rotations, window))
+        _adopt(view, values or {})
+        if rotations is not None and stop > start:
+            view.rotation_angle = float(np.linalg.norm(pin.log3(rotations[stop] @ rotations[start].T)))
         views.append(view)
     return views
 
 
-def _measure(view: MovementView, points: np.ndarray, rotations: np.ndarray | None) -> None:
-    """Linearity index and ``dr_max`` of the moving part, or a note saying why one is undefined."""
-    try:
-        view.linearity_index = linearity_index(points)
-    except QPReachError as exc:
-        view.notes.append(f"LI undefined: {exc}")
-    if rotations is None:
-        return
-    try:
-        view.rotation_angle = float(np.linalg.norm(pin.log3(rotations[-1] @ rotations[0].T)))
-        view.dr_max = max_geodesic_distance(rotations)
-    except QPReachError as exc:
-        view.notes.append(f"dr_max undefined: {exc}")
+def _part(values: np.ndarray | None, window: slice) -> np.ndarray | None:
+    return None if values is None else values[window]
+
+
+def _adopt(view: MovementView, values: dict[str, Any]) -> None:
+    """Take the metrics of ``values`` (a :func:`~qpreach.metrics.movement_metrics` dictionary); say why the
+    linearity index is undefined when it is."""
+    for key in ("linearity_index", "dr_max", "dimensionless_jerk", "sparc", "max_speed_change"):
+        value = values.get(key)
+        setattr(view, key, None if value is None else float(value))
+    if view.linearity_index is None:
+        view.notes.append(f"LI undefined: a chord under {MIN_CHORD * 100:g} cm, or a movement not measured")

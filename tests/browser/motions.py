@@ -61,3 +61,77 @@ def many_reaches(count: int = 200, duration: float = 1.1, seed: int = 0) -> qr.m
     )
     reaches = [reach(f"R{k + 1}", pin.SE3(np.eye(3), goal), duration) for k, goal in enumerate(goals)]
     return track(ik, robot.q_rest, reaches, rate=100.0, settle=0.3, feedback_gain=tuning.feedback_gain)
+
+
+def obstacle_course() -> qr.motion.Motion:
+    """Test 2's reach, then up and to the left, then further left, among obstacles of every shape the viewer draws.
+
+    ``tasks/test2.toml`` with a second target, run by :func:`qpreach.experiment.run_experiment` with the shipped
+    tuning (self-collision, the hand-over release): a shelf in front of the goal (the hand comes within the
+    detection distance of it), a sphere, a cylinder, a capsule, a cone, an ellipsoid, a convex hull and a
+    non-convex mesh around the subject, and a small box held in the right hand. Its second and third movements are
+    named 3.1 and 3.2, as experiment 3's task file names two of its movements (``[paper.movement_*] movement``).
+    """
+    import coal
+
+    from qpreach.experiment import load_experiment, run_experiment
+
+    exp = load_experiment("test2")
+    exp.targets["up"] = exp.targets["front"]._replace(
+        name="up", position=exp.targets["front"].position + np.array([0.0, 0.10, 0.12])
+    )
+    exp.targets["left"] = exp.targets["front"]._replace(
+        name="left", position=exp.targets["front"].position + np.array([-0.08, 0.22, 0.02])
+    )
+    exp.sequence = ["front", "up", "left"]
+    exp.studied = {"front→up": "3.1", "up→left": "3.2"}
+
+    def at(x: float, y: float, z: float, rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> pin.SE3:
+        return pin.SE3(pin.rpy.rpyToMatrix(np.array(rpy)), np.array([x, y, z]))
+
+    exp.obstacles = [
+        qr.Obstacle("shelf", coal.Box(0.20, 0.50, 0.03), at(0.58, -0.25, 0.33)),
+        qr.Obstacle("ball", coal.Sphere(0.06), at(0.30, -0.60, 0.45)),
+        qr.Obstacle("post", coal.Cylinder(0.03, 0.40), at(0.65, 0.15, 0.40)),
+        qr.Obstacle("bar", coal.Capsule(0.03, 0.30), at(0.55, -0.05, 0.70, (0.0, 1.2, 0.4))),
+        qr.Obstacle("cone", coal.Cone(0.05, 0.12), at(0.70, -0.50, 0.35, (0.3, 0.0, 0.0))),
+        qr.Obstacle("egg", coal.Ellipsoid(0.04, 0.06, 0.03), at(0.30, 0.25, 0.55)),
+        qr.Obstacle("gem", _convex(), at(0.25, -0.55, 0.15)),
+        qr.Obstacle("rock", _star_mesh(), at(0.55, 0.35, 0.30)),
+        qr.Obstacle("cup", coal.Box(0.04, 0.04, 0.04), at(0.0, 0.0, -0.05), frame="right_hand"),
+    ]
+    return run_experiment(exp).motion
+
+
+def _star_mesh():
+    """A non-convex coal mesh: an octahedron whose faces are pushed in at their centres (a 3-D star)."""
+    import coal
+
+    tips = 0.05 * np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    faces = [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)]
+    mesh = coal.BVHModelOBBRSS()
+    mesh.beginModel(3 * len(faces), len(tips) + len(faces))
+    for a, b, c in faces:
+        dent = 0.2 * (tips[a] + tips[b] + tips[c]) / 3  # a face centre pulled towards the middle
+        for u, v in ((a, b), (b, c), (c, a)):
+            mesh.addTriangle(tips[u], tips[v], dent)
+    mesh.endModel()
+    return mesh
+
+
+def _convex():
+    """A coal convex hull (``coal.Convex``, with its polygons) of 20 points on an ellipsoid."""
+    import coal
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(20, 3))
+    points = 0.04 * points / np.linalg.norm(points, axis=1, keepdims=True) * np.array([1.0, 1.5, 0.8])
+    hull = ConvexHull(points)
+    mesh = coal.BVHModelOBBRSS()
+    mesh.beginModel(len(hull.simplices), len(points))
+    for a, b, c in hull.simplices:
+        mesh.addTriangle(points[a], points[b], points[c])
+    mesh.endModel()
+    mesh.buildConvexRepresentation(False)
+    return mesh.convex
