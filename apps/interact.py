@@ -1,15 +1,18 @@
-"""``qpreach interact [--robot human23] [--tuning FILE] [--host 127.0.0.1] [--port 8080]``: a live reach session.
+"""``qpreach interact [--robot human23] [--tuning FILE] [--task FILE | --obstacles FILE] [--host] [--port]``.
 
-Serves a page with the robot and a transform gizmo at its hand. Drag the gizmo and release it: the hand
-reaches it along the geodesic with minimum jerk, through the filtered step, in real time, with σ, α and the
-hand speed plotted live. The panel switches the filter, the metric (inertia / identity) and the task
-(position / pose); Save writes the reaches as a motion file that ``qpreach view`` scrubs. The server listens
-on 127.0.0.1 unless ``--host`` says otherwise and moves to the next free port if the one asked for is busy.
-Ctrl-C stops it.
+A live reach session. Serves a page with the robot and a transform gizmo at its hand. Drag the gizmo and
+release it: the hand reaches it along the geodesic with minimum jerk, through the filtered step, in real time,
+with σ, α and the hand speed plotted live. The step avoids collisions as the tuning's ``[collision]`` says (the
+robot's own geometry) and the obstacles of ``--task`` (a task file or a shipped experiment's name: its
+``[[obstacle]]`` tables and its robot) or ``--obstacles`` (a file of ``[[obstacle]]`` tables); they are drawn,
+with the pairs within detection distance. The panel switches the filter, the metric (inertia / identity) and
+the task (position / pose); Save writes the reaches as a motion file that ``qpreach view`` scrubs. The server
+listens on 127.0.0.1 unless ``--host`` says otherwise and moves to the next free port if the one asked for is
+busy. Ctrl-C stops it.
 
 Example::
 
-    qpreach interact --tuning tasks/tuning.toml --save-dir results
+    qpreach interact --task exp3 --save-dir results
 """
 
 from __future__ import annotations
@@ -18,10 +21,19 @@ import argparse
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--robot", default="human23", help="robot name or URDF file (default human23)")
+    parser.add_argument(
+        "--robot", help="robot name or URDF file (default: the --task file's robot, else human23)"
+    )
     parser.add_argument(
         "--tuning", metavar="FILE", help="tuning file (default: the shipped tasks/tuning.toml)"
     )
+    scene = parser.add_mutually_exclusive_group()
+    scene.add_argument(
+        "--task",
+        metavar="FILE",
+        help="a task file (or shipped experiment, e.g. exp3): its obstacles and robot",
+    )
+    scene.add_argument("--obstacles", metavar="FILE", help="a TOML file of [[obstacle]] tables to avoid")
     parser.add_argument("--frame", metavar="NAME", help="hand frame (default: the robot's end effector)")
     parser.add_argument(
         "--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)"
@@ -33,12 +45,28 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from qpreach.experiment import load_experiment
+    from qpreach.robot import load_robot
     from qpreach.viewer.recording import check_folder
-    from qpreach.viewer.session import ReachSession
+    from qpreach.viewer.session import ReachSession, read_obstacles
 
     check_folder(args.save_dir)  # before anything is built: Save must be able to write there
+    robot, obstacles = args.robot or "human23", []
+    if args.task:
+        task = load_experiment(args.task)
+        obstacles = task.obstacles
+        if args.robot is None:  # the task's subject, as the experiment builds it
+            robot = load_robot(task.robot, **task.robot_parameters)
+    elif args.obstacles:
+        obstacles = read_obstacles(args.obstacles)
     session = ReachSession(
-        args.robot, args.tuning, host=args.host, port=args.port, frame=args.frame, save_dir=args.save_dir
+        robot,
+        args.tuning,
+        host=args.host,
+        port=args.port,
+        frame=args.frame,
+        save_dir=args.save_dir,
+        obstacles=obstacles,
     )
     print(f"qpreach interact: {session.robot.name} at {session.url} (Ctrl-C to stop)", flush=True)
     try:

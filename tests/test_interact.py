@@ -4,9 +4,11 @@ line; and the gizmo dragged with the mouse in chromium."""
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
+import coal
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -14,7 +16,7 @@ from browser.chromium import browser_page, dismiss_notifications, wait_for_scene
 from browser.pages import browser_test, in_view, labelled_input, only_client, page_of, wait_until
 
 import qpreach as qr
-from qpreach.experiment import load_tuning
+from qpreach.experiment import collision_constraints, load_experiment, load_tuning
 from qpreach.motion import Motion
 from qpreach.tracking import reach, track
 from qpreach.viewer.session import ReachSession, build_ik
@@ -76,7 +78,7 @@ def offline(
     """The reach ``made`` of ``session`` tracked offline from ``q0`` by :func:`qpreach.tracking.track`."""
     goal = pin.SE3(np.asarray(made.goals[session.frame]))
     return track(
-        build_ik(session.robot, tuning, session.frame, task="pose"),
+        build_ik(session.robot, tuning, session.frame, task="pose", obstacles=session.obstacles),
         q0,
         [reach(made.label, goal, duration)],
         rate=session.settings.rate,
@@ -128,6 +130,13 @@ def test_nothing_to_save_is_a_clear_error(session, tmp_path):
         (["--tuning", "/no/such/tuning.toml"], "task file not found: /no/such/tuning.toml"),
         (["--save-dir", "/no/such/folder"], "cannot write into /no/such/folder: no such folder"),
         (["--host", "203.0.113.9"], "cannot listen on 203.0.113.9"),
+        (["--task", "no_such_task"], "unknown experiment 'no_such_task'"),
+        (["--obstacles", "tasks/tuning.toml"], "tasks/tuning.toml: no [[obstacle]] table (the file holds: "),
+        (["--obstacles", "/no/such/obstacles.toml"], "not found: /no/such/obstacles.toml"),
+        (
+            ["--task", "exp3", "--obstacles", "x.toml"],
+            "argument --obstacles: not allowed with argument --task",
+        ),
     ],
 )
 def test_command_line_bad_input_is_one_line_and_status_2(arguments, message):
@@ -140,6 +149,43 @@ def test_command_line_bad_input_is_one_line_and_status_2(arguments, message):
     assert result.returncode == 2 and "Traceback" not in result.stderr
     last = result.stderr.strip().splitlines()[-1]
     assert last.startswith("qpreach interact: error: ") and message in last
+
+
+def test_the_session_avoids_and_draws_the_task_obstacles_and_saves_them(tmp_path):
+    exp = load_experiment("exp3")  # its table, and a cup held in the hand
+    cup = qr.Obstacle(
+        "cup", coal.Box(0.04, 0.04, 0.04), pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.05])), "right_hand"
+    )
+    obstacles = [*exp.obstacles, cup]
+    tuning = load_tuning()
+    live = ReachSession(port=0, save_dir=tmp_path, log=lambda message: None, obstacles=obstacles)
+    try:
+        # the step avoids what the experiment's step avoids, with the tuning's distances and gain
+        (avoid,) = live.ik.constraints
+        (expected,) = collision_constraints(dataclasses.replace(exp, obstacles=obstacles), tuning, live.robot)
+        assert avoid.as_dict() == expected.as_dict() and avoid.as_dict()["self_collision"] is True
+        views = live.obstacle_views
+        assert set(views.handles) == {"table", "cup"}
+        np.testing.assert_allclose(views.handles["table"].position, exp.obstacles[0].placement.translation)
+        start = live.hand_pose()
+        done = reach_and_wait(live, pin.SE3(start.rotation, start.translation + np.array([0.15, 0.0, 0.05])))
+        assert done.reached
+        # the reach is the one `track` makes with that step; its pairs are recorded as track records them
+        tracked = offline(live, tuning, done, live.robot.q_rest, live.recording.reaches[0]["duration"],
+                          release=tuning.release, posture_law=tuning.posture_law)  # fmt: skip
+        np.testing.assert_allclose(np.array(live.recording.q), tracked.q, atol=1e-12)
+        held = live.hand_pose().homogeneous @ cup.placement.homogeneous  # the cup is in the hand
+        np.testing.assert_allclose(views.handles["cup"].position, held[:3, 3], atol=1e-9)
+        last = tracked.meta["collision"]["distance"][-1]
+        assert f"smallest distance {last * 1e3:.1f} mm" in live.status.content
+        motion = Motion.load(live.save(tmp_path / "avoided.npz"))
+        assert motion.meta["obstacles"] == [o.as_dict() for o in obstacles]
+        assert motion.meta["collision"]["contacts"] == tracked.meta["collision"]["contacts"]
+        assert motion.meta["handovers"] == tracked.meta["handovers"]
+        (shown,), errors = load_tracks(tmp_path / "avoided.npz")  # `qpreach view` shows them
+        assert errors == [] and shown.collision is not None and len(shown.obstacles) == 2
+    finally:
+        live.stop()
 
 
 @browser_test

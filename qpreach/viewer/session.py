@@ -15,8 +15,13 @@ writes them as one :class:`qpreach.Motion` file that ``qpreach view`` scrubs (σ
 pose task's rows when a reach had a position task). Every browser connected sees the same session (the page
 says so).
 
-Obstacles: ``decorate(server, ik)`` is called once the scene is built and whenever the step is rebuilt, so
-that what the step avoids can be drawn there when the step has obstacles.
+Collisions: the step avoids what the experiments' steps avoid — the robot's own geometry when the tuning's
+``[collision]`` turns self-collision on, and the ``obstacles`` given (a task file's ``[[obstacle]]`` tables,
+:func:`read_obstacles`), with the tuning's distances and gain (:class:`qpreach.CollisionAvoidance`). The
+obstacles are drawn (:mod:`.obstacles`; an object the hand holds moves with it), and so are the pairs within
+detection distance at the sample shown (:mod:`.contacts`), with the smallest distance in the status. The
+recording keeps them, and the hand-overs, so that ``qpreach view`` shows them in a saved session.
+``decorate(server, ik)`` is called once the scene is built and whenever the step is rebuilt.
 """
 
 from __future__ import annotations
@@ -36,16 +41,21 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import QPReachError, UnknownNameError, ViewerError
+from .. import experiment
+from ..constraints.collision import CollisionAvoidance
+from ..exceptions import QPReachError, TaskFileError, UnknownNameError, ViewerError
 from ..experiment import Tuning, load_tuning
 from ..ik import IK, METRICS
 from ..metrics import speed_profile
 from ..motion import Motion, Movement
+from ..obstacles import Obstacle
 from ..reference import PoseReference, pose_distance, reach_duration
 from ..robot import Robot, load_robot
 from ..tasks import FrameTask, PostureTask
 from ..tracking import ReachWarning, reach, track
 from .camera import Framing, apply_pose, frame_box, preset_direction
+from .contacts import CollisionRecord, ContactLines, closest_pair, collision_record
+from .obstacles import ObstacleViews
 from .overlays import path_segments
 from .plots import SHADES, line, shade, value_range, with_margins
 from .recording import check_output
@@ -98,6 +108,21 @@ def load_settings(path: str | os.PathLike[str] | None = None) -> SessionSettings
         raise ViewerError(f"cannot read the session settings {source}: {exc}") from None
 
 
+def read_obstacles(path: str | os.PathLike[str]) -> list[Obstacle]:
+    """The ``[[obstacle]]`` tables of the TOML file ``path`` (a task file, or a file of those tables alone), read
+    as :func:`qpreach.experiment.load_experiment` reads a task file's.
+
+    Raises:
+        TaskFileError: the file cannot be read, has no ``[[obstacle]]`` table, or one is malformed.
+    """
+    where = os.fspath(path)
+    data = experiment._read_toml(Path(where))
+    if "obstacle" not in data:
+        found = ", ".join(data) or "nothing"
+        raise TaskFileError(f"{where}: no [[obstacle]] table (the file holds: {found})")
+    return experiment._obstacles(data, where)
+
+
 def build_ik(
     robot: Robot,
     tuning: Tuning,
@@ -105,9 +130,11 @@ def build_ik(
     task: str = "pose",
     filtered: bool = True,
     metric: str | None = None,
+    obstacles: list[Obstacle] | tuple[Obstacle, ...] = (),
 ) -> IK:
     """The session's step: a position or pose task on ``frame``, the tuning's posture pull, filter (or none),
-    metric (unless ``metric`` overrides it) and solver, as the experiments build theirs."""
+    metric (unless ``metric`` overrides it) and solver, as the experiments build theirs; with the tuning's
+    collision avoidance of ``obstacles`` (and of the robot itself when its ``[collision]`` says so)."""
     if task not in TASKS:
         raise UnknownNameError("task", task, TASKS)
     if task == "position":
@@ -115,6 +142,21 @@ def build_ik(
     else:
         hand = FrameTask(frame, position_cost=1.0, length_scale=tuning.length_scale)
     posture = PostureTask(robot.q_rest, gain=tuning.posture_gains(robot), cost=tuning.posture_cost)
+    avoid = tuning.collision
+    constraints = (
+        [
+            CollisionAvoidance(
+                robot,
+                obstacles,
+                self_collision=avoid.self_collision,
+                min_distance=avoid.min_distance,
+                detection_distance=avoid.detection_distance,
+                gain=avoid.gain,
+            )
+        ]
+        if obstacles or avoid.self_collision
+        else []
+    )
     return IK(
         robot,
         [hand],
@@ -122,6 +164,7 @@ def build_ik(
         filter=tuning.filter if filtered else None,
         metric=tuning.metric if metric is None else metric,
         solver=tuning.solver,
+        constraints=constraints,
     )
 
 
@@ -138,6 +181,11 @@ class Recording:
     status: list[str] = field(default_factory=list)
     movements: list[Movement] = field(default_factory=list)
     reaches: list[dict[str, Any]] = field(default_factory=list)
+    #: per step, the smallest distance within d_i (``None``: no pair) and the contact rows (``meta["collision"]``)
+    distance: list[float | None] = field(default_factory=list)
+    contacts: list[list[list[float]]] = field(default_factory=list)
+    #: ``meta["collision"]`` of the last reach made with collision avoidance (its pairs and distances)
+    collision: dict[str, Any] | None = None
 
     def start(self, q: np.ndarray, target: pin.SE3) -> None:
         """The first sample (where the session starts)."""
@@ -153,6 +201,11 @@ class Recording:
         self.active.append(np.asarray(motion.active[k - 1]).copy())
         self.solver.append(str(motion.solver[k - 1]))
         self.status.append(str(motion.status[k - 1]))
+        collision = motion.meta.get("collision")
+        if collision is not None:
+            self.collision = collision
+            self.distance.append(collision["distance"][k - 1])
+            self.contacts.append(collision["contacts"][k - 1])
 
     def truncate(self, last: int) -> None:
         """Forget the samples after ``last``."""
@@ -160,6 +213,16 @@ class Recording:
             del values[last + 1 :]
         for values in (self.sigma, self.alpha, self.active, self.solver, self.status):
             del values[last:]
+        del self.distance[last:]
+        del self.contacts[last:]
+
+    def collision_meta(self, steps: int) -> dict[str, Any]:
+        """``meta["obstacles"]`` and ``meta["collision"]`` of the first ``steps`` steps (those of
+        :func:`qpreach.tracking.track`), or nothing when the reaches recorded no collision avoidance."""
+        if self.collision is None or len(self.contacts) < steps:
+            return {}
+        collision = {**self.collision, "distance": self.distance[:steps], "contacts": self.contacts[:steps]}
+        return {"collision": collision}
 
     @property
     def last(self) -> int:
@@ -174,12 +237,14 @@ def _padded(values: np.ndarray) -> np.ndarray:
 
 
 class Reach(NamedTuple):
-    """A reach under way: the motion the tracker made of it, its reference, where it starts in the recording."""
+    """A reach under way: the motion the tracker made of it, its reference, where it starts in the recording,
+    and its pairs within detection distance (``None`` without collision avoidance)."""
 
     motion: Motion
     reference: PoseReference
     start: int
     number: int
+    collision: CollisionRecord | None = None
 
 
 class ReachSession:
@@ -194,6 +259,7 @@ class ReachSession:
         settings: reach settings (default: ``qpreach/data/interact.toml``).
         log: where messages for the user go (default: stderr).
         decorate: called with ``(server, ik)`` after the scene is built and whenever the step is rebuilt.
+        obstacles: what the step avoids besides the robot itself (:func:`read_obstacles` reads a task file's).
     """
 
     def __init__(
@@ -207,8 +273,10 @@ class ReachSession:
         settings: SessionSettings | None = None,
         log: Callable[[str], None] | None = None,
         decorate: Callable[[viser.ViserServer, IK], None] | None = None,
+        obstacles: list[Obstacle] | tuple[Obstacle, ...] = (),
     ) -> None:
         self.robot = robot if isinstance(robot, Robot) else load_robot(robot)
+        self.obstacles = list(obstacles)
         self.tuning = tuning if isinstance(tuning, Tuning) else load_tuning(tuning)
         self.settings = load_settings() if settings is None else settings
         self.frame = self.robot.end_effector if frame is None else frame
@@ -251,14 +319,16 @@ class ReachSession:
         return url_of(self.host, self.port)
 
     # -- the step ---------------------------------------------------------------------------------------------
-    def _build_ik(self) -> IK:
+    def _build_ik(self, options: dict[str, Any] | None = None) -> IK:
+        options = self.options if options is None else options
         return build_ik(
             self.robot,
             self.tuning,
             self.frame,
-            task=str(self.options["task"]),
-            filtered=bool(self.options["filtered"]),
-            metric=str(self.options["metric"]),
+            task=str(options["task"]),
+            filtered=bool(options["filtered"]),
+            metric=str(options["metric"]),
+            obstacles=self.obstacles,
         )
 
     def set_options(self, **options: Any) -> None:
@@ -271,9 +341,12 @@ class ReachSession:
             raise UnknownNameError("metric", options["metric"], METRICS)
         if "task" in options and options["task"] not in TASKS:
             raise UnknownNameError("task", options["task"], TASKS)
-        with self._lock:
-            self.options.update(options)
-            self.ik = self._build_ik()
+        with (
+            self._lock
+        ):  # the options and the step they build change together (the collision pairs take a while)
+            chosen = {**self.options, **options}
+            self.ik = self._build_ik(chosen)
+            self.options = chosen
             self.gizmo.disable_rotations = self.options["task"] == "position"
             if self.reach is not None and self._requested is None:  # go on to the same goal with the new step
                 self._requested = self.reach.reference.goal
@@ -321,7 +394,8 @@ class ReachSession:
                 release=self.tuning.release,
                 posture_law=self.tuning.posture_law,
             )
-        self.reach = Reach(motion, PoseReference(start, goal, duration), self.recording.last, number)
+        record = collision_record(motion.meta.get("collision"), motion.t.size - 1)
+        self.reach = Reach(motion, PoseReference(start, goal, duration), self.recording.last, number, record)
         self.cursor = 0
         self.recording.reaches.append(
             {
@@ -443,6 +517,11 @@ class ReachSession:
         self.gizmo = server.scene.add_transform_controls(
             "/target", scale=0.18, position=hand.translation, wxyz=_wxyz(hand.rotation)
         )
+        specs = [o.as_dict() for o in self.obstacles]
+        self.obstacle_views = ObstacleViews(server, "/obstacles", specs)
+        self.obstacle_views.update(self._frame_pose)
+        avoid = self.tuning.collision
+        self.contact_lines = ContactLines(server, "/contacts", avoid.min_distance, avoid.detection_distance)
 
         @self.gizmo.on_update
         def _(event: viser.TransformControlsEvent) -> None:
@@ -526,6 +605,19 @@ class ReachSession:
             target.add_notification("qpreach", message, color="red", auto_close_seconds=20.0)
 
     def _status(self) -> str:
+        return self._progress() + self._clearance()
+
+    def _clearance(self) -> str:
+        """`` · smallest distance 12.3 mm (a – b)`` at the sample shown, when the step avoids collisions."""
+        state = self._contacts()
+        if state is None:
+            return ""
+        closest = closest_pair(*state)
+        if closest is None:
+            return f" · no pair within {self.tuning.collision.detection_distance * 1e3:.0f} mm"
+        return f" · smallest distance {closest[0] * 1e3:.1f} mm ({closest[1]})"
+
+    def _progress(self) -> str:
         reach = self.reach
         if reach is not None:
             position, _ = self._errors()
@@ -550,11 +642,38 @@ class ReachSession:
             first = reach.start if reach is not None else self._last_start()
             positions = self._positions(self.recording.q[first:])
             status = self._status()
+            contacts = self._contacts()
         with self.server.atomic():
             self.view.display(q)
             self.path.points = path_segments(positions, len(positions) - 1)
+            if self.obstacle_views.held:
+                self.obstacle_views.update(lambda frame: self._frame_pose(frame, q))
+            if contacts is not None:
+                self.contact_lines.show(contacts[0])
             if self.status.content != status:
                 self.status.content = status
+
+    def _contacts(self) -> tuple[np.ndarray, list[tuple[str, str]]] | None:
+        """Contact rows at the sample shown — the step leaving it, the last step recorded when idle — and the
+        pairs they index; ``None`` without collision avoidance."""
+        reach = self.reach
+        if reach is not None:
+            return (
+                None
+                if reach.collision is None
+                else (reach.collision.rows(self.cursor), reach.collision.pairs)
+            )
+        recorded = self.recording.collision
+        if recorded is None or not self.recording.contacts:
+            return None
+        rows = np.asarray(self.recording.contacts[-1], dtype=float).reshape(-1, 9)
+        return rows, [(str(a), str(b)) for a, b in recorded["pairs"]]
+
+    def _frame_pose(self, frame: str, q: np.ndarray | None = None) -> np.ndarray:
+        """World pose (4×4) of robot frame ``frame`` at ``q`` (default: now), on data of its own."""
+        model, data = self.robot.model, self.robot.model.createData()
+        pin.forwardKinematics(model, data, self.q if q is None else q)
+        return pin.updateFramePlacement(model, data, self.robot.frame_id(frame)).homogeneous
 
     def _last_start(self) -> int:
         movements = self.recording.movements
@@ -663,10 +782,24 @@ class ReachSession:
                     "rate": self.settings.rate,
                     "tuning": self.tuning.as_dict(),
                     "settings": self.settings._asdict(),
+                    "handovers": self._handovers(),
+                    "obstacles": [o.as_dict() for o in self.obstacles],
+                    **rec.collision_meta(last),
                 },
             )
         motion.use_robot(self.robot)
         return motion
+
+    def _handovers(self) -> list[dict[str, Any]]:
+        """``meta["handovers"]`` of the recording: each reach's, named after its recorded movement (an
+        interrupted reach keeps those before its cut)."""
+        out = []
+        for movement, made in zip(self.recording.movements, self.recording.reaches, strict=False):
+            shown = (movement.settle - movement.start) * self.dt
+            for record in made.get("handovers") or []:
+                if float(record["time"]) <= shown + 1e-9:
+                    out.append({"movement": movement.label, "time": float(record["time"])})
+        return out
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the reaches recorded so far to the motion file ``path`` (atomically); returns the path."""
