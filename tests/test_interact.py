@@ -238,3 +238,40 @@ def test_drag_the_gizmo_the_hand_arrives_and_save_writes_a_motion(session, tmp_p
         assert wait_until(lambda: session.options["filtered"] is False)
         assert session.ik.filter.enabled is False
         assert session.messages == [] and "viser" in page_of(session.url).lower()
+
+
+@browser_test
+def test_the_page_shows_the_obstacles_the_near_pairs_and_the_smallest_distance(tmp_path):
+    exp = load_experiment("exp3")
+    cup = qr.Obstacle(
+        "cup", coal.Box(0.04, 0.04, 0.04), pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.05])), "right_hand"
+    )
+    live = ReachSession(port=0, save_dir=tmp_path, log=lambda message: None, obstacles=[*exp.obstacles, cup])
+    try:
+        live.server.scene.configure_default_lights(cast_shadow=False)  # software WebGL: faster without
+        with browser_page(1280, 800) as page:
+            page.goto(live.url)
+            wait_for_scene(page, live)
+            start = live.hand_pose()
+            reach_and_wait(live, pin.SE3(start.rotation, start.translation + np.array([0.15, 0.0, 0.05])))
+            rows, pairs = live._contacts()
+            closest = rows[np.argmin(rows[:, 1])]
+            text = f"smallest distance {closest[1] * 1e3:.1f} mm ({' – '.join(pairs[int(closest[0])])})"
+            page.get_by_text(text, exact=False).first.wait_for(state="visible")  # the status, in the page
+            state = "(name) => { const n = window.__viserSceneTree.getState()[name]; return n && n.message.props; }"
+            handles = live.obstacle_views.handles
+            assert all(page.evaluate(state, h.name) is not None for h in handles.values())  # table and cup
+            held = (
+                live.hand_pose().homogeneous @ cup.placement.homogeneous
+            )  # the cup in the hand, in the page
+            where = "(n) => window.__viserMutable.nodePoseData[n]?.position ?? [1e9, 1e9, 1e9]"
+            assert wait_until(
+                lambda: np.allclose(page.evaluate(where, handles["cup"].name), held[:3, 3], atol=1e-5)
+            )
+            ends = page.evaluate(
+                "(n) => Array.from(window.__viserSceneTree.getState()[n].message.props.points)",
+                live.contact_lines.ends.name,
+            )
+            np.testing.assert_allclose(np.reshape(ends, (-1, 3)), rows[:, 2:8].reshape(-1, 3), atol=1e-6)
+    finally:
+        live.stop()
