@@ -51,12 +51,13 @@ def run(args: argparse.Namespace) -> int:
     from qpreach.viewer.session import ReachSession, read_obstacles
 
     check_folder(args.save_dir)  # before anything is built: Save must be able to write there
-    robot, obstacles = args.robot or "human23", []
+    robot, obstacles, start = args.robot or "human23", [], None
     if args.task:
         task = load_experiment(args.task)
         obstacles = task.obstacles
-        if args.robot is None:  # the task's subject, as the experiment builds it
+        if args.robot is None:  # the task's subject, as the experiment builds it, in its start posture
             robot = load_robot(task.robot, **task.robot_parameters)
+            start = robot.posture(task.start_posture)
     elif args.obstacles:
         obstacles = read_obstacles(args.obstacles)
     session = ReachSession(
@@ -67,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         frame=args.frame,
         save_dir=args.save_dir,
         obstacles=obstacles,
+        start=start,
     )
     print(f"qpreach interact: {session.robot.name} at {session.url} (Ctrl-C to stop)", flush=True)
     try:

@@ -188,6 +188,25 @@ def test_the_session_avoids_and_draws_the_task_obstacles_and_saves_them(tmp_path
         live.stop()
 
 
+def test_the_session_starts_from_the_posture_given(tmp_path):
+    robot = qr.load_robot("human23")
+    stretched = robot.posture(load_experiment("test2").start_posture)  # test 2's arm along the body
+    assert np.abs(stretched - robot.q_rest).max() > 0.1
+    live = ReachSession(robot, port=0, save_dir=tmp_path, log=lambda message: None, start=stretched)
+    try:
+        np.testing.assert_array_equal(live.recording.q[0], stretched)
+        data = robot.model.createData()
+        pin.framesForwardKinematics(robot.model, data, stretched)
+        expected = data.oMf[robot.model.getFrameId(live.frame)]
+        np.testing.assert_allclose(
+            live.gizmo.position, expected.translation, atol=1e-12
+        )  # the gizmo at that hand
+    finally:
+        live.stop()
+    with pytest.raises(qr.ViewerError, match=r"start has shape \(3,\)"):
+        ReachSession(robot, port=0, save_dir=tmp_path, start=np.zeros(3))
+
+
 @browser_test
 def test_drag_the_gizmo_the_hand_arrives_and_save_writes_a_motion(session, tmp_path):
     session.server.scene.configure_default_lights(cast_shadow=False)  # software WebGL: faster without

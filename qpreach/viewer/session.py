@@ -260,6 +260,8 @@ class ReachSession:
         log: where messages for the user go (default: stderr).
         decorate: called with ``(server, ik)`` after the scene is built and whenever the step is rebuilt.
         obstacles: what the step avoids besides the robot itself (:func:`read_obstacles` reads a task file's).
+        start: the configuration the session starts from (default: the robot's rest, ``q_rest``), e.g. a task
+            file's ``start_posture``.
     """
 
     def __init__(
@@ -274,6 +276,7 @@ class ReachSession:
         log: Callable[[str], None] | None = None,
         decorate: Callable[[viser.ViserServer, IK], None] | None = None,
         obstacles: list[Obstacle] | tuple[Obstacle, ...] = (),
+        start: np.ndarray | None = None,
     ) -> None:
         self.robot = robot if isinstance(robot, Robot) else load_robot(robot)
         self.obstacles = list(obstacles)
@@ -288,7 +291,11 @@ class ReachSession:
         self.dt = 1.0 / self.settings.rate
         self.options = {"filtered": True, "metric": self.tuning.metric, "task": "pose"}
         self.ik = self._build_ik()
-        self.q = self.robot.q_rest.copy()
+        self.q = np.array(self.robot.q_rest if start is None else start, dtype=float)
+        if self.q.shape != self.robot.q_rest.shape:
+            raise ViewerError(
+                f"start has shape {self.q.shape}; {self.robot.name} needs ({self.robot.model.nq},)"
+            )
         self.data = self.robot.model.createData()
         self.recording = Recording()
         self.recording.start(self.q, self.hand_pose())
