@@ -1,9 +1,12 @@
 """Figures and summary of a study table.
 
 - :func:`envelope_map`: per subject, every target where it sits (the grid's plane, or a front view of the seat
-  frame), filled and coloured by LI where the hand reached it, a cross where it did not: the reach envelope.
+  frame), in three classes: reached by the scheme (filled, coloured by LI), reachable but not reached (an open
+  marker whose shape gives the reason, ``why``), out of reach (a red cross): the reach envelope of the scheme and
+  the kinematic one.
 - :func:`li_distribution`: LI of the reached targets per subject, boxes side by side per percentile.
-- :func:`summary_markdown`: one line per subject (reached count, LI, speed ratio, joint margins, joint path).
+- :func:`summary_markdown`: one line per subject (reached and reachable counts, LI, speed ratio, joint margins,
+  joint path), then the count of each reason a target was missed.
 """
 
 from __future__ import annotations
@@ -16,11 +19,19 @@ from typing import Any
 import numpy as np
 
 from .. import plots
+from .reachability import MISS_CLASSES
 from .spec import StudySpec
 
 __all__ = ["envelope_map", "li_distribution", "summary_markdown", "write_figures"]
 
 SEX_COLOURS = {"female": "tab:red", "male": "tab:blue", None: "tab:gray"}
+#: marker and colour of each reason a reachable target was not reached (``why``, :data:`MISS_CLASSES`)
+MISS_MARKERS = {
+    "joint limit": ("s", "tab:orange"),
+    "held by the filter": ("D", "tab:purple"),
+    "too slow": ("^", "tab:brown"),
+    "error": ("P", "black"),
+}
 
 
 def _by_subject(rows: Sequence[dict[str, Any]], spec: StudySpec) -> list[tuple[Any, list[dict[str, Any]]]]:
@@ -47,13 +58,16 @@ def _plane(rows: list[dict[str, Any]], spec: StudySpec) -> tuple[np.ndarray, np.
 
 
 def envelope_map(rows: Sequence[dict[str, Any]], spec: StudySpec) -> Any:
-    """Reach envelope per subject: LI (colour) where reached, × where not."""
+    """Reach envelope per subject: LI (colour) where the scheme reached the target; an open marker per reason
+    (``why``) where the target is kinematically reachable but was not reached; a red × where it is out of reach."""
     plt = plots._pyplot()
+    from matplotlib.lines import Line2D
+
     groups = _by_subject(rows, spec)
     ncols = min(3, len(groups))
     nrows = math.ceil(len(groups) / ncols)
     fig, axes = plt.subplots(
-        nrows, ncols, figsize=(4.3 * ncols, 3.9 * nrows), squeeze=False, sharex=True, sharey=True
+        nrows, ncols, figsize=(4.3 * ncols, 3.9 * nrows + 0.6), squeeze=False, sharex=True, sharey=True
     )
     reached_li = [r["linearity_index"] for r in rows if r["reached"] and r.get("linearity_index") is not None]
     vmax = max(reached_li, default=1.0) or 1.0
@@ -61,14 +75,22 @@ def envelope_map(rows: Sequence[dict[str, Any]], spec: StudySpec) -> Any:
     for ax, (subject, subject_rows) in zip(axes.flat, groups, strict=False):
         u, v, hlabel, vlabel = _plane(subject_rows, spec)
         reached = np.array([bool(r["reached"]) for r in subject_rows])
+        why = np.array([str(r.get("why")) for r in subject_rows])
         li = np.array(
             [np.nan if r.get("linearity_index") is None else r["linearity_index"] for r in subject_rows]
         )
         mappable = ax.scatter(
             u[reached], v[reached], c=li[reached], cmap="viridis", vmin=0.0, vmax=vmax, s=70
         )
-        ax.scatter(u[~reached], v[~reached], marker="x", color="tab:red", s=60, label="not reached")
-        ax.set_title(f"{_label(subject)}\n{reached.sum()}/{reached.size} reached", fontsize=9)
+        for reason, (marker, colour) in MISS_MARKERS.items():
+            here = why == reason
+            ax.scatter(u[here], v[here], marker=marker, facecolors="none", edgecolors=colour, s=55, lw=1.6)
+        out = why == "out of reach"
+        ax.scatter(u[out], v[out], marker="x", color="tab:red", s=60)
+        reachable = sum(bool(r.get("reachable")) for r in subject_rows)
+        ax.set_title(
+            f"{_label(subject)}\n{reached.sum()} reached, {reachable} reachable / {reached.size}", fontsize=9
+        )
         ax.set_aspect("equal", adjustable="box")
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
@@ -78,7 +100,17 @@ def envelope_map(rows: Sequence[dict[str, Any]], spec: StudySpec) -> Any:
     for ax in list(axes.flat)[len(groups) :]:
         ax.set_visible(False)
     if mappable is not None:
-        fig.colorbar(mappable, ax=axes, label="linearity index (%)", shrink=0.8)
+        fig.colorbar(mappable, ax=axes, label="linearity index (%) where reached", shrink=0.8)
+    handles = [
+        Line2D([], [], marker="o", ls="", color=plt.get_cmap("viridis")(0.5), label="reached (colour: LI)")
+    ]
+    handles += [
+        Line2D([], [], marker=m, ls="", mfc="none", mec=c, mew=1.6, label=f"reachable, not reached: {reason}")
+        for reason, (m, c) in MISS_MARKERS.items()
+        if reason != "error" or any(r.get("why") == "error" for r in rows)
+    ]
+    handles.append(Line2D([], [], marker="x", ls="", color="tab:red", label="out of reach (kinematically)"))
+    fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False)
     fig.suptitle(f"{spec.title or spec.name}: reach envelope ({spec.reach.task} task, {spec.reach.frame})")
     return fig
 
@@ -131,14 +163,15 @@ def _quartiles(values: list[float]) -> tuple[float, float, float] | None:
 
 
 def summary_markdown(rows: Sequence[dict[str, Any]], spec: StudySpec) -> str:
-    """A Markdown table: per subject, targets reached and, over the reached ones: LI (median and IQR), peak/mean
-    speed (median), the smallest joint-limit margin (with its joint) and the joint path length in the W metric
-    (median)."""
+    """A Markdown table: per subject, targets reached by the scheme and kinematically reachable, and, over the
+    reached ones: LI (median and IQR), peak/mean speed (median), the smallest joint-limit margin (with its joint)
+    and the joint path length in the W metric (median); then why the others were missed (:func:`_misses`)."""
     header = [
         "subject",
         "stature m",
         "mass kg",
         "reached",
+        "reachable",
         "LI % median (IQR)",
         "peak/mean speed",
         "smallest joint-limit margin",
@@ -159,6 +192,7 @@ def summary_markdown(rows: Sequence[dict[str, Any]], spec: StudySpec) -> str:
                     f"{subject.stature:.3f}",
                     f"{subject.mass:.1f}",
                     f"{len(ok)}/{len(subject_rows)}",
+                    f"{sum(bool(r.get('reachable')) for r in subject_rows)}/{len(subject_rows)}",
                     "–" if li is None else f"{li[1]:.1f} ({li[0]:.1f}–{li[2]:.1f})",
                     "–" if ratio is None else f"{ratio[1]:.2f}",
                     "–"
@@ -174,32 +208,29 @@ def summary_markdown(rows: Sequence[dict[str, Any]], spec: StudySpec) -> str:
 
 
 def _misses(rows: Sequence[dict[str, Any]], spec: StudySpec) -> str:
-    """Why the targets not reached were missed: a joint at its limit at the end, or the filter holding back a
-    hand whose smallest singular value ended below the threshold ε, or neither."""
+    """How many targets were missed for each reason (``why``, :data:`MISS_CLASSES`), and the joints found at a
+    limit."""
     missed = [r for r in rows if not r["reached"]]
     if not missed:
         return "Every target reached."
-    epsilon = spec.tuning.filter.threshold
-    at_limit = [r for r in missed if r.get("final_joints_at_limit")]
-    filtered = [
-        r
-        for r in missed
-        if not r.get("final_joints_at_limit") and (r.get("final_sigma_min") or 0.0) < epsilon
-    ]
+    counts = {reason: sum(r.get("why") == reason for r in missed) for reason in MISS_CLASSES}
     joints: dict[str, int] = {}
-    for r in at_limit:
-        for joint in r["final_joints_at_limit"].split(","):
-            joints[joint] = joints.get(joint, 0) + 1
+    for r in missed:
+        if r.get("why") == "joint limit":
+            for joint in r["final_joints_at_limit"].split(","):
+                joints[joint] = joints.get(joint, 0) + 1
     common = ", ".join(f"`{j}` {n}" for j, n in sorted(joints.items(), key=lambda kv: -kv[1])[:3])
-    errored = sum(1 for r in missed if r.get("error"))
-    return (
-        f"Not reached: {len(missed)} of {len(rows)}; at the end {len(at_limit)} with a joint at its limit "
-        f"({common or 'none'}), {len(filtered)} with no joint at a limit and the smallest singular value below "
-        f"ε = {epsilon:g} (the filter holds the nearly stretched arm back), "
-        f"{len(missed) - len(at_limit) - len(filtered)} otherwise"
-        + (f" ({errored} stopped by an error)" if errored else "")
-        + "."
-    )
+    reasons = [
+        f"{counts['out of reach']} out of reach",
+        f"{counts['joint limit']} reachable, a joint at its limit at the end"
+        + (f" ({common})" if common else ""),
+        f"{counts['held by the filter']} reachable and held by the filter (no joint at a limit, smallest "
+        f"singular value below ε = {spec.tuning.filter.threshold:g})",
+        f"{counts['too slow']} reachable and too slow",
+    ]
+    if counts["error"]:
+        reasons.append(f"{counts['error']} stopped by an error")
+    return f"Not reached: {len(missed)} of {len(rows)}: " + "; ".join(reasons) + "."
 
 
 def write_figures(rows: Sequence[dict[str, Any]], spec: StudySpec, out: Path) -> list[Path]:

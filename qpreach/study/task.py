@@ -23,6 +23,14 @@ from ..experiment import Experiment, Target, Tuning, run_experiment
 from ..joints import has_limit
 from ..robot import Robot, load_robot
 from ..tracking import ReachWarning
+from .reachability import (
+    MAX_EVALUATIONS,
+    ORIENTATION_TOLERANCE,
+    POSITION_TOLERANCE,
+    RANDOM_STARTS,
+    kinematic_reach,
+    miss_class,
+)
 from .spec import ReachSettings, StudySpec, StudyTarget, Subject
 
 __all__ = [
@@ -63,6 +71,7 @@ def study_tasks(spec: StudySpec) -> list[StudyTask]:
                 "goal": goal,
                 "settings": settings._asdict(),
                 "tuning": spec.tuning.as_dict(),
+                "verdict": [POSITION_TOLERANCE, ORIENTATION_TOLERANCE, MAX_EVALUATIONS, RANDOM_STARTS],
             }
             key = hashlib.sha256(json.dumps(fingerprint, sort_keys=True).encode()).hexdigest()[:20]
             tasks.append(
@@ -150,6 +159,24 @@ def _identity(task: StudyTask) -> dict[str, Any]:
     }
 
 
+def _verdict(task: StudyTask, robot: Robot, motion: Any, movement: Any, reached: bool) -> dict[str, Any]:
+    """``reachable`` and ``reachable_error`` (m): the reach's own final error where it reached, else the
+    kinematic verdict from the reach's end configuration and from rest (only there: it costs a few ms)."""
+    if reached:
+        return {"reachable": True, "reachable_error": movement.final_position_error}
+    frame = task.settings.frame
+    goal = pin.SE3(np.array(movement.goals[frame]))
+    verdict = kinematic_reach(
+        robot,
+        frame,
+        goal,
+        (motion.q[-1], robot.q_rest),
+        orientation=task.settings.task == "pose",
+        length_scale=task.tuning.length_scale,
+    )
+    return {"reachable": verdict.reachable, "reachable_error": verdict.error}
+
+
 def run_task(task: StudyTask) -> tuple[dict[str, Any], dict[str, float]]:
     """Track one reach and measure it; returns ``(row, timing)``, timing ``{"wall_s": ..., "cpu_s": ...}``
     (elapsed and CPU time of this thread: the task's own cost, whatever else the machine runs).
@@ -185,6 +212,8 @@ def run_task(task: StudyTask) -> tuple[dict[str, Any], dict[str, float]]:
             final_joints_at_limit=",".join(at_limit),
             error=None,
         )
+        row.update(_verdict(task, robot, result.motion, movement, bool(row["reached"])))
     except QPReachError as exc:
-        row.update(reached=False, error=f"{type(exc).__name__}: {exc}")
+        row.update(reached=False, reachable=None, reachable_error=None, error=f"{type(exc).__name__}: {exc}")
+    row["why"] = miss_class(row, task.tuning.filter.threshold)
     return row, {"wall_s": time.perf_counter() - start, "cpu_s": time.thread_time() - cpu}
