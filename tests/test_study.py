@@ -25,6 +25,8 @@ import qpreach as qr
 from qpreach import metrics
 from qpreach.cli import main
 from qpreach.exceptions import TaskFileError
+from qpreach.experiment import load_tuning
+from qpreach.poses import frame_pose
 from qpreach.study import load_spec, percentile_subject, read_table, run_study, study_tasks
 from qpreach.study.task import joint_limit_margin, weighted_path_length
 
@@ -287,6 +289,8 @@ def test_pose_study_measures_the_rotation(folder):
     near = next(r for r in result.rows if r["task"] == "female_p05__near")
     assert near["final_orientation_error"] is not None and near["dr_max"] is not None
     assert near["rotation_angle"] > np.radians(5.0)  # the hand turns toward its 20° heading
+    missed = [r for r in result.rows if not r["reached"]]
+    assert missed and all(r["reachable"] and r["reachable_error"] <= 1e-3 for r in missed)
 
 
 def test_resume_after_a_killed_run_recomputes_only_what_is_missing(folder, serial):
@@ -346,7 +350,7 @@ def test_figures_summary_and_readme(folder, serial, capsys):
         reached = sum(r["reached"] for r in rows if r["subject"] == name)
         assert f"| {reached}/4 |" in line
     missed = sum(not r["reached"] for r in rows)
-    assert (f"Not reached: {missed} of 8;" in summary) if missed else ("Every target reached." in summary)
+    assert (f"Not reached: {missed} of 8: " in summary) if missed else ("Every target reached." in summary)
     readme = folder / "README.md"
     from qpreach.readme import markers
 
@@ -416,3 +420,140 @@ def test_bench_times_serial_one_and_two_workers(folder, capsys):
     rows = [line for line in readme.read_text().splitlines() if line.startswith("| ")]
     assert len(rows) == 4 and rows[1].startswith("| 0 (serial, no Dask) |")
     capsys.readouterr()
+
+
+# -- can she reach it? the kinematic verdict and why a target was missed ------------------------------------
+
+
+def _centres(robot: qr.Robot, joints: list[str], frame: str) -> np.ndarray:
+    """World positions at rest of the joints' origins and of ``frame``, in that order."""
+    model, data = robot.model, robot.model.createData()
+    pin.forwardKinematics(model, data, robot.q_rest)
+    points = [data.oMi[model.getJointId(j)].translation.copy() for j in joints]
+    return np.array([*points, pin.updateFramePlacement(model, data, robot.frame_id(frame)).translation])
+
+
+def _chain_length(points: np.ndarray) -> float:
+    """Σ of the distances between consecutive joint origins down to the palm: each is fixed in one body, so by
+    the triangle inequality no configuration puts the palm farther than this from the first origin."""
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+ARM = ["right_shoulder_flexion", "right_elbow_flexion", "right_wrist_flexion"]
+TRUNK = ["lumbar_flexion", "thoracic_flexion", *ARM]
+SUBJECT = {"stature": 1.75, "mass": 75.0}
+
+
+def test_a_target_beyond_the_arms_length_is_out_of_reach_by_the_distance_beyond():
+    """With the trunk locked, the palm is at most the arm's length L from the shoulder (the model's frames):
+    a target L + 5 cm straight ahead of the shoulder is out of reach, by 5 cm (the stretched arm points at it)."""
+    from qpreach.study.reachability import kinematic_reach
+
+    trunk = [n for n in qr.load_robot("human23").model.names[1:] if not n.startswith(("left_", "right_"))]
+    robot = qr.load_robot("human23", locked_joints=trunk, **SUBJECT)
+    points = _centres(robot, ARM, "right_hand")
+    length = _chain_length(points)
+    assert 0.55 < length < 0.65  # shoulder to palm of a 1.75 m subject
+    goal = pin.SE3(np.eye(3), points[0] + (length + 0.05) * np.array([1.0, 0.0, 0.0]))
+    verdict = kinematic_reach(robot, "right_hand", goal, [robot.q_rest])
+    assert not verdict.reachable and verdict.error == pytest.approx(0.05, abs=1e-6)
+    lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    assert np.all(lo <= verdict.q) and np.all(verdict.q <= hi)
+    inside = pin.SE3(np.eye(3), points[0] + (length - 0.05) * np.array([0.6, -0.8, 0.0]))
+    found = kinematic_reach(robot, "right_hand", inside, [robot.q_rest])
+    assert found.reachable and found.error < 1e-9 and found.start == 0
+    assert frame_pose(robot, found.q, "right_hand").translation == pytest.approx(inside.translation, abs=1e-9)
+    # a pose task: a pose the hand takes in some configuration within the limits is reachable, and is reached
+    q = lo + np.random.default_rng(3).random(robot.nq) * (hi - lo)
+    pose = frame_pose(robot, q, "right_hand")
+    found = kinematic_reach(robot, "right_hand", pose, [robot.q_rest], orientation=True)
+    assert found.reachable and found.error <= 1e-3 and found.orientation_error <= 1e-2
+    reached = frame_pose(robot, found.q, "right_hand")  # the configuration found does put the hand there
+    assert np.linalg.norm(reached.translation - pose.translation) == pytest.approx(found.error, abs=1e-12)
+    assert np.linalg.norm(pin.log3(pose.rotation.T @ reached.rotation)) <= 1e-2
+
+
+@pytest.fixture(scope="module")
+def verdicts(tmp_path_factory):
+    """One subject, three targets in world coordinates: ``near`` (a comfortable reach), ``lean`` (15 cm beyond
+    the stretched arm straight ahead of the shoulder: the trunk must lean) and ``far`` (5 cm beyond the whole chain
+    from the lumbar joint, out of reach whatever the joints do)."""
+    folder = tmp_path_factory.mktemp("verdicts")
+    robot = qr.load_robot("human23", **SUBJECT)
+    points = _centres(robot, TRUNK, "right_hand")
+    arm, chain = _chain_length(points[2:]), _chain_length(points)
+    shoulder, lumbar = points[2], points[0]
+    ahead = (shoulder + (arm + 0.15) * np.array([1.0, 0.0, 0.0])).tolist()
+    direction = (shoulder - lumbar) / np.linalg.norm(shoulder - lumbar) + np.array([1.0, 0.0, 0.0])
+    far = (lumbar + (chain + 0.05) * direction / np.linalg.norm(direction)).tolist()
+    spec = folder / "verdicts.toml"
+    spec.write_text(
+        'name = "verdicts"\nrate_hz = 100.0\nduration_s = 1.2\nsettle_max_s = 1.0\n\n[[subjects]]\nname = "s"\n'
+        f'stature_m = {SUBJECT["stature"]}\nmass_kg = {SUBJECT["mass"]}\n\n[targets]\nreference = "world"\n'
+        f"points = {{ near = [0.35, -0.2, 0.35], lean = {ahead}, far = {far} }}\n"
+    )
+    result = run_study(spec, folder / "out", workers=0, progress=False)
+    return result, {r["target"]: r for r in result.rows}, np.linalg.norm(np.array(far) - lumbar) - chain
+
+
+def test_the_verdict_reached_held_and_out_of_reach(verdicts):
+    _, rows, beyond = verdicts
+    near, lean, far = rows["near"], rows["lean"], rows["far"]
+    assert near["reached"] and near["reachable"] and near["why"] is None  # reached: reachable, its own error
+    assert near["reachable_error"] == near["final_position_error"] <= 1e-3
+    # the body can put the palm there (leaning), the scheme stops short: the stretched arm's σ is below ε
+    assert not lean["reached"] and lean["final_position_error"] > 0.01
+    assert lean["reachable"] and lean["reachable_error"] <= 1e-3
+    assert lean["final_joints_at_limit"] == "" and lean["final_sigma_min"] < load_tuning().filter.threshold
+    assert lean["why"] == "held by the filter"
+    assert beyond == pytest.approx(0.05)
+    assert not far["reached"] and not far["reachable"] and far["why"] == "out of reach"
+    assert far["reachable_error"] >= beyond - 1e-9  # no closer than the chain allows
+
+
+def test_the_table_has_the_verdict_columns(verdicts):
+    import pyarrow.parquet as pq
+
+    result, _, _ = verdicts
+    schema = pq.read_schema(result.table)
+    assert str(schema.field("reachable").type) == "bool"
+    assert str(schema.field("reachable_error").type) == "double"
+    assert str(schema.field("why").type) == "string"
+    summary = (result.table.parent / "summary.md").read_text()
+    assert "| 1/3 | 2/3 |" in summary  # reached, reachable
+    assert "Not reached: 2 of 3: 1 out of reach; 0 reachable, a joint at its limit" in summary
+    assert "1 reachable and held by the filter" in summary
+
+
+def test_why_follows_the_rows_own_values():
+    from qpreach.study.reachability import MISS_CLASSES, miss_class
+
+    base = {
+        "reached": False,
+        "error": None,
+        "reachable": True,
+        "final_joints_at_limit": "",
+        "final_sigma_min": 0.5,
+    }
+    cases = [
+        ({"reached": True}, None),
+        ({"error": "SolverFailure: x", "reachable": None}, "error"),
+        ({"reachable": False, "final_joints_at_limit": "thoracic_flexion"}, "out of reach"),
+        ({"final_joints_at_limit": "thoracic_flexion", "final_sigma_min": 0.1}, "joint limit"),
+        ({"final_sigma_min": 0.3}, "held by the filter"),
+        ({}, "too slow"),
+    ]
+    for change, why in cases:
+        assert miss_class({**base, **change}, threshold=0.4) == why
+        assert why is None or why in MISS_CLASSES
+
+
+def test_the_verdicts_tolerances_are_the_trackings():
+    import inspect
+
+    from qpreach.study.reachability import ORIENTATION_TOLERANCE, POSITION_TOLERANCE
+    from qpreach.tracking import track
+
+    parameters = inspect.signature(track).parameters
+    assert parameters["position_tolerance"].default == POSITION_TOLERANCE
+    assert parameters["orientation_tolerance"].default == ORIENTATION_TOLERANCE
