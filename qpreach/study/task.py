@@ -188,7 +188,10 @@ def run_task(task: StudyTask) -> tuple[dict[str, Any], dict[str, float]]:
     step (below the filter's threshold the hand is held back near a singularity, typically the stretched arm)
     and the joints within :data:`AT_LIMIT` of a limit at the end (comma-separated), and ``error``: ``None``, or
     the message of a :class:`~qpreach.QPReachError` that stopped the reach (then the measurements are missing
-    and ``reached`` is false).
+    and ``reached`` is false). Then whether the body can reach the target at all, independently of the scheme
+    (:mod:`qpreach.study.reachability`): ``reachable`` and ``reachable_error`` (m; the reach's own final error
+    where it reached, the kinematic verdict's smallest error elsewhere; ``None`` after an error), and ``why`` a
+    target was not reached (:data:`~qpreach.study.reachability.MISS_CLASSES`; ``None`` where it was).
     """
     start, cpu = time.perf_counter(), time.thread_time()
     row = _identity(task)
