@@ -3,16 +3,20 @@
 >>> from qpreach.study import run_study
 >>> result = run_study("tasks/study_shelf.toml", "shelf", workers=2)   # doctest: +SKIP
 >>> result.rows[0]["linearity_index"]                                  # doctest: +SKIP
+>>> result.rows[0]["reachable"], result.rows[0]["why"]                 # doctest: +SKIP
 """
 
 from .population import Anthropometry, available_populations, percentile_subject
+from .reachability import MISS_CLASSES, KinematicReach, kinematic_reach, miss_class
 from .run import ClusterError, StudyError, StudyResult, read_table, run_study
 from .spec import StudySpec, StudyTarget, Subject, load_spec
 from .task import StudyTask, run_task, study_tasks
 
 __all__ = [
+    "MISS_CLASSES",
     "Anthropometry",
     "ClusterError",
+    "KinematicReach",
     "StudyError",
     "StudyResult",
     "StudySpec",
@@ -20,7 +24,9 @@ __all__ = [
     "StudyTask",
     "Subject",
     "available_populations",
+    "kinematic_reach",
     "load_spec",
+    "miss_class",
     "percentile_subject",
     "read_table",
     "run_study",
