@@ -1,41 +1,119 @@
-"""Atomic file output: write to a temporary file in the destination folder, then ``os.replace`` it.
+"""Atomic file output: write to a temporary file beside the destination, then ``os.replace`` it.
 
 A reader never sees a half-written file, and a failed write leaves the previous file (if any) untouched.
+The destination is resolved by :func:`qpreach.paths.output_file`: writing to a symbolic link replaces the
+link's target (the link stays a link), and a folder, FIFO or device is refused instead of being replaced. A
+replaced file keeps its permission bits. (A hard link to the old file keeps the old contents, as with any
+atomic replace.)
+
+Temporary files are named ``.<name>.qpreach-<host>-<pid>-<random>.tmp``. A process killed while writing
+(SIGKILL, power loss) cannot remove its own; the next write into the same folder removes every such file of
+this host whose process is gone, and never one of a live process.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
+import socket
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 from .exceptions import CaptureError, QPReachError
+from .paths import output_file
+
+__all__ = ["atomic_path", "atomic_write_text", "remove_stale_temporaries", "temporary_prefix"]
+
+#: characters of a host name kept in temporary-file names (others become "_")
+_HOST = re.sub(r"[^A-Za-z0-9.]", "_", socket.gethostname()) or "host"
+
+
+def temporary_prefix(pid: int | None = None) -> str:
+    """The part of a temporary file name that marks it as qpreach's, of process ``pid`` on this host."""
+    return f"qpreach-{_HOST}-{os.getpid() if pid is None else pid}-"
+
+
+_TEMPORARY = re.compile(r"^\..*\.qpreach-" + re.escape(_HOST) + r"-(\d+)-[a-z0-9_]+\.tmp$")
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (conservatively ``True`` when that cannot be told)."""
+    if pid == os.getpid() or os.name != "posix":  # os.kill(pid, 0) terminates the process on Windows
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (OSError, OverflowError):  # PermissionError: someone else's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
+    """Remove the temporary files left in ``folder`` by qpreach processes of this host that are gone.
+
+    Returns the files removed. Files of live processes, of other hosts and anything not named like a
+    qpreach temporary file are left alone; a folder that cannot be listed is skipped.
+    """
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        match = _TEMPORARY.match(entry.name)
+        if match is None or _alive(int(match[1])):
+            continue
+        with contextlib.suppress(OSError):
+            if entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+    return removed
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], error: type[QPReachError] = CaptureError) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success it replaces ``path``, on failure it is removed.
+    """Yield a temporary path beside the file ``path`` names; on success it replaces that file (synced to
+    disk first), on failure it is removed.
 
-    ``OSError`` (missing folder, no permission, full disk) becomes ``error`` naming the file.
+    ``OSError`` (missing folder, no permission, full disk) and the refusals of
+    :func:`qpreach.paths.output_file` become ``error`` naming the file.
     """
-    target = Path(path)
+    target = output_file(path, error)
+    remove_stale_temporaries(target.parent)
     try:
-        fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+        mode = os.stat(target).st_mode & 0o7777
+    except FileNotFoundError:
+        mode = 0o666 & ~_umask()  # mkstemp makes 0600; give a new file the permissions open() would
+    try:
+        fd, tmp_name = tempfile.mkstemp(
+            dir=target.parent, prefix=f".{target.name[:80]}.{temporary_prefix()}", suffix=".tmp"
+        )
     except OSError as exc:
-        raise error(f"cannot write {target}: {exc.strerror or exc}") from None
+        raise error(f"cannot write {path}: {exc.strerror or exc}") from None
     os.close(fd)
     tmp = Path(tmp_name)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the permissions open() would
     try:
+        os.chmod(tmp, mode)
         yield tmp
+        _sync(tmp)
         os.replace(tmp, target)
     except OSError as exc:
-        raise error(f"cannot write {target}: {exc.strerror or exc}") from None
+        raise error(f"cannot write {path}: {exc.strerror or exc}") from None
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+
+
+def _sync(path: Path) -> None:
+    """Flush ``path`` to disk, so that a crash after the replace cannot leave an empty file."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _umask() -> int:
