@@ -13,6 +13,7 @@ recording started during it, an occlusion interrupts it, ...), the trial has no 
 
 from __future__ import annotations
 
+import numbers
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -26,7 +27,17 @@ from ..exceptions import (
 )
 from ..metrics import movement_metrics
 from .capture import Capture, TrialLabel
-from .processing import Gap, fill_gaps, is_uniform, lowpass, resample_uniform, sampling_rate
+from .processing import (
+    GAP_METHODS,
+    MAX_ORDER,
+    MIN_CUTOFF_RATIO,
+    Gap,
+    fill_gaps,
+    is_uniform,
+    lowpass,
+    resample_uniform,
+    sampling_rate,
+)
 from .segmentation import Segment, segment_movements
 
 SELECTIONS = ("all", "reach")
@@ -43,6 +54,9 @@ SUMMARISED = (
     "sparc",
     "max_speed_change",
 )
+#: most samples a trial is conditioned at (resampling, filtering, speed): about 140 bytes each at the peak
+MAX_SAMPLES = 5_000_000
+BYTES_PER_SAMPLE = 140
 
 
 class AnalysisSettings(NamedTuple):
@@ -52,7 +66,8 @@ class AnalysisSettings(NamedTuple):
         marker: marker to analyse (``None``: the capture's only marker).
         max_gap: longest occlusion filled (s).
         gap_method: ``"cubic"``, ``"pchip"`` or ``"linear"``.
-        rate: resampling rate (Hz); ``None``: one over the median time step of each trial.
+        rate: resampling rate (Hz); ``None``: one over the median time step of each trial. A trial is
+            conditioned at most at :data:`MAX_SAMPLES` samples (checked for every trial before any work).
         cutoff: Butterworth design cutoff (Hz).
         order: Butterworth order (each pass).
         fraction: onset/offset threshold as a fraction of the movement's peak speed.
@@ -223,19 +238,36 @@ def check_settings(settings: AnalysisSettings) -> AnalysisSettings:
     """``settings`` if every value is in range, else :class:`InvalidParameterError` / :class:`UnknownNameError`."""
     if settings.select not in SELECTIONS:
         raise UnknownNameError("selection", settings.select, SELECTIONS)
+    if settings.gap_method not in GAP_METHODS:
+        raise UnknownNameError("gap-filling method", settings.gap_method, GAP_METHODS)
+    if settings.marker is not None and not isinstance(settings.marker, str):
+        raise InvalidParameterError(f"marker must be a marker name, got {settings.marker!r}")
     positive = {"cutoff": settings.cutoff, "min_peak_speed": settings.min_peak_speed}
+    optional = {"rate": settings.rate, "threshold": settings.threshold}
+    positive.update({name: value for name, value in optional.items() if value is not None})
     nonnegative = {
         "max_gap": settings.max_gap,
         "min_duration": settings.min_duration,
         "min_distance": settings.min_distance,
     }
     for name, value in positive.items():
-        if not (np.isfinite(float(value)) and float(value) > 0.0):
-            raise InvalidParameterError(f"{name} must be finite and > 0, got {value!r}")
+        if not (_real(value) and np.isfinite(value) and value > 0.0):
+            what = "rate (the resampling rate, Hz)" if name == "rate" else name
+            raise InvalidParameterError(f"{what} must be a finite number > 0, got {value!r}")
     for name, value in nonnegative.items():
-        if not (np.isfinite(float(value)) and float(value) >= 0.0):
-            raise InvalidParameterError(f"{name} must be finite and ≥ 0, got {value!r}")
+        if not (_real(value) and np.isfinite(value) and value >= 0.0):
+            raise InvalidParameterError(f"{name} must be a finite number ≥ 0, got {value!r}")
+    if not (_real(settings.fraction) and 0.0 < settings.fraction < 1.0):
+        raise InvalidParameterError(f"fraction must be a number in (0, 1), got {settings.fraction!r}")
+    if not (isinstance(settings.order, numbers.Integral) and 1 <= settings.order <= MAX_ORDER):
+        raise InvalidParameterError(
+            f"order must be a whole number from 1 to {MAX_ORDER}, got {settings.order!r}"
+        )
     return settings
+
+
+def _real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def analyze_capture(
@@ -272,12 +304,43 @@ def analyze_capture(
             f"marker {marker!r} has no valid sample in {capture.source.get('path', 'the capture')}"
         )
     config = config._replace(marker=marker)
-    trials = [_analyze_trial(label, part, marker, config) for label, part in capture.split()]
+    parts = capture.split()
+    rates = [_conditioning_rate(label, part.times, config) for label, part in parts]  # all, before any work
+    trials = [
+        _analyze_trial(label, part, marker, config, rate)
+        for (label, part), rate in zip(parts, rates, strict=True)
+    ]
     return CaptureAnalysis(trials, config, dict(capture.source))
 
 
+def _conditioning_rate(label: TrialLabel | None, times: np.ndarray, config: AnalysisSettings) -> float:
+    """The uniform rate (Hz) a trial is conditioned at, checked to give at most :data:`MAX_SAMPLES` samples
+    and to be one the low-pass filter can work at."""
+    where = "" if label is None else f" of trial {label!r}"
+    if times.size < 2:
+        return 0.0  # too short to condition; _analyze_trial reports it
+    rate = sampling_rate(times) if config.rate is None else float(config.rate)
+    span = float(times[-1] - times[0])
+    samples = span * rate + 1.0
+    if samples > MAX_SAMPLES:
+        what = (
+            f"the resampling rate {rate:g} Hz" if config.rate is not None else f"its median rate {rate:g} Hz"
+        )
+        raise InvalidParameterError(
+            f"{what} would give {samples:.3g} samples for the {span:.6g} s{where}, more than the "
+            f"{MAX_SAMPLES:,} (about {MAX_SAMPLES * BYTES_PER_SAMPLE / 2**30:.1f} GiB) qpreach conditions at "
+            "once; lower the rate"
+        )
+    if config.cutoff < MIN_CUTOFF_RATIO * rate:
+        raise InvalidParameterError(
+            f"cutoff {config.cutoff:g} Hz is less than {MIN_CUTOFF_RATIO:g} of the sampling rate {rate:g} "
+            f"Hz{where} (samples {1.0 / rate:.3g} s apart): check the time unit, or resample"
+        )
+    return rate
+
+
 def _analyze_trial(
-    label: TrialLabel | None, capture: Capture, marker: str, config: AnalysisSettings
+    label: TrialLabel | None, capture: Capture, marker: str, config: AnalysisSettings, rate: float
 ) -> TrialAnalysis:
     t_raw, p_raw = capture.times, capture.marker(marker)
     empty = np.empty(0)
@@ -286,7 +349,6 @@ def _analyze_trial(
         code, reason = "no_data", f"marker {marker!r} has {valid} valid samples in this trial (fewer than 4)"
         return TrialAnalysis(label, empty, np.empty((0, 3)), empty, [], None, code, reason, [], [])
     gaps = fill_gaps(t_raw, p_raw, config.max_gap, config.gap_method)
-    rate = sampling_rate(t_raw) if config.rate is None else float(config.rate)
     if config.rate is None and is_uniform(t_raw):
         t, p = t_raw, gaps.values
     else:

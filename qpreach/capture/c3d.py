@@ -4,71 +4,149 @@
 unit (mm when absent), ``POINT:RATE`` the frame rate; a point is missing (NaN) on frames where ezc3d gives NaN
 or a negative residual (the C3D convention for an invalid sample). Times are ``(first_frame + k) / rate`` s,
 ``first_frame`` counted from 0 as ezc3d reports it.
+
+Before ezc3d sees the file, its 512-byte header is checked (the C3D key byte, a finite positive frame rate:
+ezc3d fails on a NaN rate with ``vector::_M_default_append``); after, the frames read are compared with the
+header's frame range, because ezc3d reads a file cut short as a shorter recording without a word. ezc3d runs
+in a separate process (:mod:`qpreach.capture.c3d_worker`), so that a corrupt file that crashes it or makes it
+allocate without bound gives a :class:`~qpreach.exceptions.CaptureError` instead of killing the caller.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..exceptions import CaptureError
+from ..paths import input_file
 from .capture import Capture, length_factor
+
+__all__ = ["C3DHeader", "read_c3d", "read_c3d_header"]
+
+#: the second byte of every C3D file
+C3D_KEY = 0x50
+#: memory (bytes) the ezc3d process may use: a base for Python, numpy and ezc3d, plus a multiple of the file
+WORKER_MEMORY = (2 * 2**30, 64)
+#: time (s) ezc3d may take: a base plus one second per MB of file
+WORKER_TIME = (60.0, 1e-6)
+
+
+class C3DHeader(NamedTuple):
+    """The fields of a C3D file's first 512-byte block that qpreach checks.
+
+    ``first_frame`` and ``last_frame`` are the header's 1-based frame numbers (``last_frame`` saturates at
+    65535 in files of more frames); ``frame_rate`` in Hz, ``None`` for DEC-format files (not decoded here).
+    """
+
+    points: int
+    first_frame: int
+    last_frame: int
+    frame_rate: float | None
+    processor: str
+
+
+def read_c3d_header(path: str | os.PathLike[str]) -> C3DHeader:
+    """The header block of a C3D file; :class:`CaptureError` if it is not one."""
+    path = input_file(path, "capture file", CaptureError)
+    with open(path, "rb") as handle:
+        block = handle.read(512)
+        if len(block) < 512 or block[1] != C3D_KEY:
+            raise CaptureError(
+                f"{path} is not a C3D file: no C3D header (key byte 0x50) in its first 512 bytes"
+            )
+        handle.seek(max(block[0] - 1, 0) * 512)
+        parameters = handle.read(4)
+    processors = {84: ("Intel", "<"), 85: ("DEC", "<"), 86: ("MIPS", ">")}
+    if len(parameters) < 4 or parameters[3] not in processors:
+        raise CaptureError(f"{path} is not a readable C3D file: no processor type in its parameter section")
+    processor, order = processors[parameters[3]]
+    points, _, first, last = struct.unpack(order + "HHHH", block[2:10])
+    rate = None if processor == "DEC" else float(struct.unpack(order + "f", block[20:24])[0])
+    return C3DHeader(points, first, last, rate, processor)
 
 
 def read_c3d(path: str | os.PathLike[str]) -> Capture:
     """Read the points of a C3D file.
 
     Raises:
-        CaptureError: missing or unreadable file, no points, no frame rate.
+        CaptureError: missing or unreadable file, not a C3D file, a frame rate that is not a positive number,
+            a file shorter than its header says, a file ezc3d cannot read (or crashes on), no points.
     """
-    import ezc3d  # only C3D users pay for the import
-
-    path = Path(path)
-    if not path.is_file():
-        raise CaptureError(f"capture file not found: {path}")
-    try:
-        c3d = ezc3d.c3d(str(path))
-    except Exception as exc:  # ezc3d raises bare RuntimeError/IOError with its own wording
-        raise CaptureError(f"cannot read C3D file {path}: {exc}") from None
-    point = c3d["parameters"]["POINT"]
-    points = np.asarray(c3d["data"]["points"], dtype=float)
+    path = input_file(path, "capture file", CaptureError)
+    header = read_c3d_header(path)
+    if header.frame_rate is not None and not (np.isfinite(header.frame_rate) and header.frame_rate > 0.0):
+        raise CaptureError(f"{path}: the C3D header gives a frame rate of {header.frame_rate:g} Hz")
+    raw = _run_ezc3d(path)
+    parameters = json.loads(raw["parameters"].tobytes().decode())
+    points = raw["points"]
     if points.ndim != 3 or points.shape[1] == 0 or points.shape[2] == 0:
         raise CaptureError(f"{path} holds no 3-D points")
-    labels = _labels(point, points.shape[1])
-    rate = float(np.asarray(_value(point, "RATE", [c3d["header"]["points"]["frame_rate"]]))[0])
+    announced = header.last_frame - header.first_frame + 1
+    if header.last_frame < 65535 and points.shape[2] < announced:
+        raise CaptureError(
+            f"{path} is truncated: its header announces {announced} frames ({header.first_frame} to "
+            f"{header.last_frame}), the file holds {points.shape[2]}"
+        )
+    labels = _labels(parameters["labels"], points.shape[1])
+    rate = (parameters["rate"] or [parameters["header_rate"]])[0]
     if not np.isfinite(rate) or rate <= 0.0:
         raise CaptureError(f"{path}: POINT:RATE is {rate}, not a positive frame rate")
-    unit = str(_value(point, "UNITS", ["mm"])[0] or "mm").strip()
+    unit = str((parameters["units"] or ["mm"])[0] or "mm").strip()
     to_m = length_factor(unit)
-    residuals = c3d["data"]["meta_points"]["residuals"]
     xyz = points[:3].transpose(2, 1, 0) * to_m  # (frames, points, 3)
-    if residuals is not None and np.size(residuals):
-        invalid = np.asarray(residuals)[0].T < 0.0
+    if "residuals" in raw:
+        invalid = raw["residuals"][0].T < 0.0
         xyz[invalid] = np.nan
-    first = int(c3d["header"]["points"]["first_frame"])
-    times = (first + np.arange(xyz.shape[0])) / rate
+    times = (parameters["first_frame"] + np.arange(xyz.shape[0])) / rate
     markers = {name: xyz[:, k, :] for k, name in enumerate(labels)}
     source: dict[str, Any] = {"path": str(path), "format": "c3d", "length_unit": unit, "rate": rate}
     return Capture(times, markers, None, source)
 
 
-def _value(group: dict[str, Any], name: str, default: list[Any]) -> list[Any]:
-    entry = group.get(name)
-    if entry is None:
-        return default
-    value = entry["value"]
-    return list(value) if len(value) else default
+def _run_ezc3d(path: Path) -> dict[str, np.ndarray]:
+    """The worker's arrays for ``path``, or :class:`CaptureError` with its reason (or how it died)."""
+    size = path.stat().st_size
+    memory = int(WORKER_MEMORY[0] + WORKER_MEMORY[1] * size)
+    timeout = WORKER_TIME[0] + WORKER_TIME[1] * size
+    worker = Path(__file__).with_name("c3d_worker.py")
+    with tempfile.TemporaryDirectory(prefix="qpreach-c3d-") as folder:
+        result = Path(folder) / "points.npz"
+        try:
+            done = subprocess.run(
+                [sys.executable, str(worker), str(path), str(result), str(memory)],
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+                check=False,
+            )
+        except subprocess.TimeoutExpired:
+            raise CaptureError(f"cannot read C3D file {path}: ezc3d took more than {timeout:.0f} s") from None
+        except OSError as exc:
+            raise CaptureError(f"cannot read C3D file {path}: cannot start ezc3d ({exc.strerror})") from None
+        if done.returncode < 0:
+            name = signal.Signals(-done.returncode).name if -done.returncode in signal.valid_signals() else ""
+            raise CaptureError(
+                f"cannot read C3D file {path}: ezc3d crashed on it ({name or f'signal {-done.returncode}'}); "
+                "the file is corrupt"
+            )
+        if done.returncode != 0:
+            reason = " ".join(done.stderr.split()[-60:]) or f"exit status {done.returncode}"
+            raise CaptureError(f"cannot read C3D file {path}: {reason}")
+        with np.load(result, allow_pickle=False) as npz:
+            return {key: npz[key] for key in npz.files}
 
 
-def _labels(point: dict[str, Any], count: int) -> list[str]:
-    labels: list[str] = []
-    for key in ["LABELS", *(f"LABELS{k}" for k in range(2, 100))]:
-        if key not in point:
-            break
-        labels.extend(str(label).strip() for label in point[key]["value"])
+def _labels(groups: list[list[str]], count: int) -> list[str]:
+    labels = [label.strip() for group in groups for label in group]
     labels = labels[:count] + [f"point{k + 1}" for k in range(len(labels), count)]
     seen: dict[str, int] = {}
     unique = []

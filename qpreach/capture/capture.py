@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..exceptions import CaptureError, InvalidParameterError, UnknownNameError
+from ..paths import input_file
 
 #: metres per unit of length
 LENGTH_UNITS: dict[str, float] = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
@@ -18,6 +19,9 @@ LENGTH_UNITS: dict[str, float] = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3}
 
 TrialLabel = int | str
+#: largest marker coordinate accepted (m): beyond it a value is a corrupt sample or a unit error, and it would
+#: overflow the speed computation
+MAX_COORDINATE = 1e6
 
 
 def length_factor(unit: str) -> float:
@@ -59,14 +63,19 @@ def check_time_order(
             )
 
 
-def read_lines(path: Path, encoding: str = "utf-8", what: str = "file") -> list[str]:
-    """The lines of a text file, or :class:`CaptureError` naming it (missing, unreadable, not text)."""
+def read_lines(path: str | os.PathLike[str], encoding: str = "utf-8", what: str = "file") -> list[str]:
+    """The lines of a text file, or :class:`CaptureError` naming it (see :func:`qpreach.paths.input_file`;
+    unreadable, not text in ``encoding``)."""
+    path = input_file(path, what, CaptureError)
     try:
         return path.read_text(encoding=encoding).splitlines()
-    except FileNotFoundError:
-        raise CaptureError(f"{what} not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CaptureError(f"cannot read {path}: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise CaptureError(
+            f"{what} {path} is not {encoding} text: byte {exc.object[exc.start : exc.start + 1]!r} at offset "
+            f"{exc.start}"
+        ) from None
+    except OSError as exc:
+        raise CaptureError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
 
 
 def output_times(times: ArrayLike) -> np.ndarray:
@@ -111,6 +120,15 @@ class Capture:
     source: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        try:
+            self._check()
+        except CaptureError as exc:
+            path = self.source.get("path") if isinstance(self.source, dict) else None
+            if path is None or str(exc).startswith(str(path)):
+                raise
+            raise CaptureError(f"{path}: {exc}") from None
+
+    def _check(self) -> None:
         times = np.asarray(self.times, dtype=float)
         if times.ndim != 1 or times.size == 0:
             raise CaptureError(f"capture times must be a non-empty 1-D array, got shape {times.shape}")
@@ -119,6 +137,14 @@ class Capture:
             arr = np.asarray(values, dtype=float)
             if arr.shape != (times.size, 3):
                 raise CaptureError(f"marker {name!r} has shape {arr.shape}; expected ({times.size}, 3)")
+            far = np.flatnonzero(np.any(np.abs(np.nan_to_num(arr, nan=0.0)) > MAX_COORDINATE, axis=1))
+            if far.size:
+                k = int(far[0])
+                raise CaptureError(
+                    f"marker {name!r} is at {arr[k].tolist()} m at frame {k} (t = {times[k]:.6g} s): a "
+                    f"coordinate beyond {MAX_COORDINATE:g} m is not a position ({far.size} such frames); "
+                    "check the file and its length unit"
+                )
             markers[str(name)] = arr
         if not markers:
             raise CaptureError("a capture needs at least one marker")

@@ -9,7 +9,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import UnknownNameError
+from ..exceptions import CaptureError, UnknownNameError
+from ..paths import input_file
 
 __all__ = ["available_presets", "load_preset", "matching_preset", "sample_file"]
 
@@ -60,9 +61,10 @@ def sample_file(name: str) -> Path:
 def matching_preset(path: str | os.PathLike[str]) -> str | None:
     """The preset whose ``signature`` columns all appear in the first line of the text file ``path``, if any."""
     try:
+        path = input_file(path, "file", CaptureError)  # never open a FIFO (it would block) or a folder
         with open(path, encoding="utf-8", errors="replace") as handle:
             header = handle.readline(1 << 16)
-    except OSError:
+    except (OSError, CaptureError):
         return None
     words = set(header.replace(",", " ").replace(";", " ").split())
     for name, preset in sorted(_presets().items()):

@@ -15,6 +15,11 @@ from numpy.typing import ArrayLike
 from ..exceptions import InvalidParameterError, UnknownNameError
 
 GAP_METHODS = ("linear", "cubic", "pchip")
+#: narrowest low-pass cutoff, as a fraction of the sampling rate: below about 1e-9 the Butterworth design's
+#: initial conditions are singular (scipy's LinAlgError); a cutoff a millionth of the rate is a unit error
+MIN_CUTOFF_RATIO = 1e-6
+#: highest Butterworth order per pass (order 1000 overflows in the design)
+MAX_ORDER = 10
 
 
 class Gap(NamedTuple):
@@ -175,8 +180,15 @@ def lowpass(values: ArrayLike, rate: float, cutoff: float, order: int = 2) -> np
         raise InvalidParameterError(
             f"cutoff must lie in (0, {hz / 2:g}) Hz (the Nyquist rate), got {cutoff!r}"
         )
-    if int(order) < 1:
-        raise InvalidParameterError(f"filter order must be ≥ 1, got {order!r}")
+    if fc < MIN_CUTOFF_RATIO * hz:
+        raise InvalidParameterError(
+            f"cutoff {fc:g} Hz is below {MIN_CUTOFF_RATIO:g} of the sampling rate {hz:g} Hz: the filter "
+            "cannot be computed that narrow (samples too close in time? check the time unit)"
+        )
+    if not 1 <= int(order) <= MAX_ORDER:
+        raise InvalidParameterError(
+            f"filter order must be from 1 to {MAX_ORDER} (higher Butterworth orders lose precision), got {order!r}"
+        )
     sos = butter(int(order), fc, btype="low", fs=hz, output="sos")
     arr = _signal(values)
     flat = arr.reshape(arr.shape[0], -1).copy()

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import CaptureError, InvalidParameterError
-from .capture import Capture, check_time_order, length_factor, time_factor
+from .capture import Capture, check_time_order, length_factor, read_lines, time_factor
 
 MISSING = frozenset({"", "nan", "na", "null", "none", "-nan"})
 DELIMITERS = {"tab": "\t", "comma": ",", "semicolon": ";", "space": None, "whitespace": None}
@@ -125,7 +125,7 @@ def read_table(
     if times.size == 0:
         raise CaptureError(f"{path}: no data rows left after dropping {drop_first_frames} per trial")
 
-    what = "frame times" if time_column is None else f"time column {time_column!r}"
+    what = f"{path}: " + ("frame times" if time_column is None else f"time column {time_column!r}")
     check_time_order(times, trials, row_name=lambda i: f"line {line_numbers[i]}", what=what)
     for name, values in positions.items():
         if not np.any(np.all(np.isfinite(values), axis=1)):
@@ -168,13 +168,7 @@ def detect_markers(header: Sequence[str]) -> dict[str, tuple[str, str, str]]:
 
 
 def _read_rows(path: Path, delimiter: str | None) -> tuple[list[str], list[list[str]], list[int], str | None]:
-    try:
-        with open(path, encoding="utf-8-sig", newline="") as handle:
-            lines = handle.read().splitlines()
-    except FileNotFoundError:
-        raise CaptureError(f"capture file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CaptureError(f"cannot read {path}: {exc}") from None
+    lines = read_lines(path, "utf-8-sig", "capture file")
     numbered = [(k + 1, line) for k, line in enumerate(lines) if line.strip() and not line.startswith("#")]
     if not numbered:
         raise CaptureError(f"{path} is empty")

@@ -61,10 +61,12 @@ def read_trc(path: str | os.PathLike[str]) -> Capture:
     if labels[:2] != ["Frame#", "Time"]:
         raise CaptureError(f"{path}, line 4: expected 'Frame#' and 'Time' first, got {labels[:2]}")
     names = labels[2:]
-    if "NumMarkers" in meta and int(float(meta["NumMarkers"])) != len(names):
-        raise CaptureError(
-            f"{path}: NumMarkers is {meta['NumMarkers']} but line 4 names {len(names)} markers"
-        )
+    if "NumMarkers" in meta:
+        count = _whole_number(meta["NumMarkers"])
+        if count is None:
+            raise CaptureError(f"{path}, line 3: NumMarkers is {meta['NumMarkers']!r}, not a whole number")
+        if count != len(names):
+            raise CaptureError(f"{path}: NumMarkers is {count} but line 4 names {len(names)} markers")
     if len(set(names)) != len(names):
         raise CaptureError(f"{path}: marker names repeat on line 4")
     to_m = length_factor(meta.get("Units", "mm"))
@@ -92,7 +94,7 @@ def read_trc(path: str | os.PathLike[str]) -> Capture:
         raise CaptureError(f"{path} has a TRC header but no data rows")
     data = np.array(rows)
     times = data[:, 1]
-    check_time_order(times, None, row_name=lambda i: f"line {line_numbers[i]}", what="TRC time")
+    check_time_order(times, None, row_name=lambda i: f"line {line_numbers[i]}", what=f"{path}: TRC time")
     markers = {name: data[:, 2 + 3 * k : 5 + 3 * k] * to_m for k, name in enumerate(names)}
     source = {"path": str(path), "format": "trc", "length_unit": meta.get("Units", "mm"), "header": meta}
     return Capture(times, markers, None, source)
@@ -153,6 +155,14 @@ def write_trc(
         fields = [str(k + 1), f"{t[k]:.10g}"] + ["NaN" if np.isnan(v) else f"{v:.10g}" for v in data[k]]
         lines.append("\t".join(fields))
     return atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _whole_number(text: str) -> int | None:
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return int(value) if value.is_integer() and value >= 0 else None
 
 
 def _split(line: str) -> list[str]:
