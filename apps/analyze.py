@@ -31,6 +31,8 @@ _IMPORT_OPTIONS = {
     "frame_rate": "rate",
     "drop_first": "drop_first_frames",
 }
+#: flags whose names differ from their destination
+_FLAGS = {"frame_rate": "--rate"}
 #: analysis options of the command line (flag destination -> AnalysisSettings field)
 _ANALYSIS_OPTIONS = {
     "marker": "marker",
@@ -49,12 +51,21 @@ _ANALYSIS_OPTIONS = {
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from qpreach.cli import path_argument
+
     parser.add_argument(
-        "file", metavar="FILE", help="capture file (.csv, .tsv, .txt, .trc, .c3d) or simulated motion (.npz)"
+        "file",
+        metavar="FILE",
+        type=path_argument,
+        help="capture file (.csv, .tsv, .txt, .trc, .c3d) or simulated motion (.npz)",
     )
     parser.add_argument("--preset", metavar="NAME", help="import and analysis settings of a known data set")
-    parser.add_argument("--json", metavar="FILE", help="write every movement and the summary as JSON")
-    parser.add_argument("--plot", metavar="FILE", help="figure of the speed profiles against minimum jerk")
+    parser.add_argument(
+        "--json", metavar="FILE", type=path_argument, help="write every movement and the summary as JSON"
+    )
+    parser.add_argument(
+        "--plot", metavar="FILE", type=path_argument, help="figure of the speed profiles against minimum jerk"
+    )
 
     table = parser.add_argument_group("column mapping (tables)")
     table.add_argument(
@@ -102,9 +113,13 @@ def run(args: argparse.Namespace) -> int:
 
     from qpreach.atomic import atomic_write_text
     from qpreach.capture import AnalysisSettings, analyze_capture, load_capture, load_preset, matching_preset
-    from qpreach.exceptions import CaptureError, QPReachError
+    from qpreach.exceptions import CaptureError, InvalidParameterError, QPReachError
+    from qpreach.paths import output_file
 
-    if args.file.lower().endswith(".npz"):
+    for flag in ("json", "plot"):  # before any work: a bad output path fails first
+        if getattr(args, flag) is not None:
+            output_file(getattr(args, flag), InvalidParameterError, f"--{flag} file")
+    if args.file.suffix.lower() == ".npz":
         return _analyze_motion(args)
     if args.plot:
         _check_figure_format(args.plot)
@@ -142,17 +157,30 @@ def _analyze_motion(args: argparse.Namespace) -> int:
     import json
 
     from qpreach.atomic import atomic_write_text
+    from qpreach.exceptions import InvalidParameterError
     from qpreach.experiment import movement_result
     from qpreach.motion import Motion
 
+    capture_only = [  # --marker names the frame of a simulated motion
+        dest
+        for dest in (*_IMPORT_OPTIONS, *_ANALYSIS_OPTIONS)
+        if dest != "marker" and getattr(args, dest) is not None
+    ]
+    flags = [_FLAGS.get(dest, f"--{dest.replace('_', '-')}") for dest in capture_only]
+    flags += [f"--{name}" for name in ("preset", "plot", "columns") if getattr(args, name)]
+    if flags:
+        raise InvalidParameterError(
+            f"{', '.join(sorted(flags))} apply to captured data, not to a simulated motion (.npz), whose "
+            "movements are recorded in the file"
+        )
     motion = Motion.load(args.file)
-    tasks = motion.meta.get("ik", {}).get("tasks", [])
+    tasks = _task_records(motion.meta)
     frame = args.marker or (tasks[0]["frame"] if tasks else next(iter(motion.markers), None))
     if frame is None:
         from qpreach.exceptions import MotionFileError
 
         raise MotionFileError(f"{args.file} names no task frame: give --marker FRAME")
-    orientation = any(t["frame"] == frame and max(t["orientation_cost"]) > 0 for t in tasks)
+    orientation = any(t["frame"] == frame and t["orientation"] for t in tasks)
     rows = [movement_result(motion, m, frame, orientation) for m in motion.movements]
     print(f"{args.file}: simulated motion, {len(motion.t)} samples, {len(rows)} movements, frame {frame!r}")
     print(
@@ -176,7 +204,7 @@ def _analyze_motion(args: argparse.Namespace) -> int:
             f"{fmt(r['dr_max'], '7.4f')}  {errors}{'' if r['reached'] else ' (not reached)'}"
         )
     if args.json:
-        document = {"command": "qpreach analyze", "file": args.file, "frame": frame, "movements": rows}
+        document = {"command": "qpreach analyze", "file": str(args.file), "frame": frame, "movements": rows}
         atomic_write_text(args.json, json.dumps(document, indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0
@@ -184,6 +212,21 @@ def _analyze_motion(args: argparse.Namespace) -> int:
 
 def _percent(fraction: float | None) -> float | None:
     return None if fraction is None else 100.0 * fraction
+
+
+def _task_records(meta: dict[str, Any]) -> list[dict[str, Any]]:
+    """``{"frame", "orientation"}`` of each frame task the motion's metadata describes (a file's metadata is
+    free-form: what is not a task record with a frame name is skipped)."""
+    ik = meta.get("ik")
+    tasks = ik.get("tasks") if isinstance(ik, dict) else None
+    records = []
+    for task in tasks if isinstance(tasks, list) else []:
+        if isinstance(task, dict) and isinstance(task.get("frame"), str):
+            costs = task.get("orientation_cost")
+            costs = costs if isinstance(costs, list) else [costs]
+            turning = any(isinstance(c, int | float) and not isinstance(c, bool) and c > 0 for c in costs)
+            records.append({"frame": task["frame"], "orientation": turning})
+    return records
 
 
 def _given(args: argparse.Namespace, names: dict[str, str]) -> dict[str, Any]:
@@ -269,6 +312,9 @@ def _print_report(capture: Any, analysis: Any, preset: str | None) -> None:
         for trial in analysis.trials:
             if trial.reach_code is not None:
                 print(f"  trial {trial.trial}: {trial.reach_reason}")
+    hint = _no_movement_hint(analysis)
+    if hint:
+        print(hint)
     for key, label, unit, fmt in (
         ("linearity_index", "linearity index", "%", ".1f"),
         ("duration", "duration", "s", ".3f"),
@@ -287,6 +333,28 @@ def _print_report(capture: Any, analysis: Any, preset: str | None) -> None:
             f"IQR {d['q1']:{fmt}} to {d['q3']:{fmt}} (width {d['iqr']:{fmt}}), "
             f"range {d['min']:{fmt}} to {d['max']:{fmt}}"
         )
+
+
+def _no_movement_hint(analysis: Any) -> str | None:
+    """When no trial holds a movement: the fastest speed and the sampling, and the unit mistake they suggest."""
+    import numpy as np
+
+    measured = [trial for trial in analysis.trials if trial.times.size > 1]
+    if not measured or any(trial.movements for trial in analysis.trials):
+        return None
+    settings = analysis.settings
+    peak = max(float(np.nanmax(trial.speed)) if np.isfinite(trial.speed).any() else 0.0 for trial in measured)
+    step = float(np.median(np.concatenate([np.diff(trial.times) for trial in measured])))
+    span = max(float(trial.times[-1] - trial.times[0]) for trial in measured)
+    hint = (
+        f"no movement found: the fastest speed of {settings.marker!r} is {peak:.3g} m/s (a movement peaks at "
+        f"≥ {settings.min_peak_speed:g} m/s, --min-peak-speed); samples are {step:.3g} s apart over {span:.4g} s"
+    )
+    if step >= 0.05 or span > 3600.0:  # slower than 20 Hz, or a trial of over an hour: times in ms read as s?
+        hint += "; if the time column is in milliseconds, give --time-unit ms"
+    elif peak * 1000.0 >= settings.min_peak_speed:
+        hint += "; if the positions are in m but were read as mm or cm, check --length-unit"
+    return hint
 
 
 def _check_figure_format(path: str) -> None:

@@ -164,13 +164,22 @@ def run(args: argparse.Namespace) -> int:
             f"--steps and --repeats must be >= 1 and --warmup >= 0, got {args.steps}, {args.repeats} "
             f"and {args.warmup}"
         )
+    from qpreach.paths import output_file, output_folder
+
+    # every output path is checked before the robots load and the timing starts
+    if args.json is not None:
+        output_file(args.json, qr.InvalidParameterError, "--json file")
+    if args.readme is not None:
+        from qpreach.readme import check_section
+
+        check_section(args.readme, README_SECTION, "bench")
+    out = output_folder(args.out, qr.InvalidParameterError, "--out folder") if not args.no_figures else None
     solvers = [check_solver(name) for name in (args.solvers or installed())]
     main_solver = solvers[0] if args.solvers else default_solver()
     scene_names = args.scenes or list(scenes.SCENES)
     for name in scene_names:
         if name not in scenes.SCENES:
             raise qr.UnknownNameError("scene", name, scenes.SCENES)
-    out = _output_folder(args.out) if not args.no_figures else None
     tuning = load_tuning()
     dt = 1.0 / RATE
     machine = scenes.machine()
@@ -654,17 +663,6 @@ def _machine_line(machine: dict[str, Any]) -> str:
         f"pinocchio {v['pin']}, qpsolvers {v['qpsolvers']}, mink {v['mink']}, pink {v['pin-pink']}, "
         f"mujoco {v['mujoco']}"
     )
-
-
-def _output_folder(path: str) -> Path:
-    import qpreach as qr
-
-    folder = Path(path)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise qr.MotionFileError(f"cannot create output folder {folder}: {exc.strerror or exc}") from None
-    return folder
 
 
 def _plot_trajectory(path: Path, result: dict[str, Any], exp3: Exp3, solver: str) -> Path:

@@ -63,21 +63,32 @@ RELEASE_VARIANTS = {
 }
 #: the README section this command rewrites (``--readme``), see :mod:`qpreach.readme`
 README_SECTION = "results"
+#: control rates (Hz) --rate accepts
+RATE_RANGE = (10.0, 10_000.0)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    from qpreach.cli import path_argument
+
     parser.add_argument(
-        "--json", type=Path, default=None, help="JSON file of the results (default: OUT/results.json)"
+        "--out", type=path_argument, default=Path("results"), help="output folder (default: results)"
+    )
+    parser.add_argument(
+        "--json",
+        type=path_argument,
+        default=None,
+        help="JSON file of the results (default: OUT/results.json)",
     )
     parser.add_argument("--no-viewer", action="store_true", help="do not open the viewer at the end")
     parser.add_argument(
         "--rate", type=float, default=None, help="control rate in Hz (default: each task file's)"
     )
-    parser.add_argument("--tuning", type=Path, default=None, help="tuning file (default: tasks/tuning.toml)")
+    parser.add_argument(
+        "--tuning", type=path_argument, default=None, help="tuning file (default: tasks/tuning.toml)"
+    )
     parser.add_argument("--sweep", action="store_true", help="also map LI over (threshold, max_damping)")
     parser.add_argument(
-        "--readme", type=Path, default=None, help="rewrite the Results section of this README"
+        "--readme", type=path_argument, default=None, help="rewrite the Results section of this README"
     )
     parser.add_argument("--host", default="127.0.0.1", help="viewer host (default: 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8080, help="viewer port (default: 8080)")
@@ -85,16 +96,32 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from qpreach.experiment import load_tuning
+    from qpreach.paths import output_file, output_folder
 
-    if args.rate is not None and not (np.isfinite(args.rate) and args.rate > 0):
-        raise InvalidParameterError(f"--rate must be a positive number of Hz, got {args.rate}")
+    low, high = RATE_RANGE
+    if args.rate is not None and not (np.isfinite(args.rate) and low <= args.rate <= high):
+        raise InvalidParameterError(
+            f"--rate must be from {low:g} to {high:g} Hz (the reaches last about a second: below {low:g} Hz "
+            f"they get a handful of samples, above {high:g} Hz the run takes many minutes); got {args.rate:g}"
+        )
     started = time.perf_counter()
     tuning = load_tuning(args.tuning)
-    out = args.out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InvalidParameterError(f"cannot create output folder {out}: {exc.strerror}") from None
+    # every output path is checked before the run: a bad one must not cost the whole reproduction
+    out = output_folder(args.out, InvalidParameterError, "--out folder")
+    outputs = [out / f"{name}.npz" for name in (*EXPERIMENTS, "test2_unfiltered")] + [out / "results.md"]
+    for path, what in [
+        (args.json or out / "results.json", "--json file"),
+        *((p, "output file") for p in outputs),
+    ]:
+        output_file(path, InvalidParameterError, what)
+    if args.readme is not None:
+        from qpreach.readme import check_section
+
+        check_section(args.readme, README_SECTION, "reproduce")
+    if not args.no_viewer:
+        from qpreach.viewer import check_address
+
+        check_address(args.host, args.port)
     report, results = reproduce(tuning, args.rate, out)
     report["elapsed_s"] = round(time.perf_counter() - started, 2)  # the reproduction, figures included
     if args.sweep:

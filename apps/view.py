@@ -8,7 +8,8 @@ minimum jerk, of σ with the filter threshold, of α and of chosen joint angles 
 are overlaid (translucent, tinted) or laid out side by side; captured markers (CSV/TRC/C3D) are shown on the
 same timeline with ``--capture``. The page records videos (MP4) and pictures with the plots (PNG) into
 ``--save-dir``. The server listens on 127.0.0.1 unless ``--host`` says otherwise, moves to the next free port
-if the one asked for is busy, and reports unreadable files without stopping. Ctrl-C stops it.
+if the one asked for is busy. A file that cannot be read is an error (one line, exit status 2) unless
+``--keep-going``, which serves the others and lists it in the page. Ctrl-C stops it.
 
 Example::
 
@@ -27,6 +28,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)"
     )
     parser.add_argument("--port", type=int, default=8080, help="TCP port (default 8080; next free if busy)")
+    parser.add_argument(
+        "--keep-going",
+        action="store_true",
+        help="serve even if some files cannot be read, listing them in the page (default: exit with status 2)",
+    )
     parser.add_argument(
         "--layout",
         choices=("overlaid", "side-by-side"),
@@ -93,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         capture_options=options,
         joints=args.joints,
         save_dir=args.save_dir,
+        keep_going=args.keep_going,
     )
     shown = len(viewer.tracks)
     given = len(args.files) + len(args.capture)

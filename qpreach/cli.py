@@ -10,6 +10,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from .exceptions import QPReachError
 
@@ -27,6 +28,13 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export-osim": ("export_osim", "write an OpenSim model (.osim) of the human or a robot"),
     "study": ("study", "population reach study on Dask: subjects x targets, Parquet table and figures"),
 }
+
+
+def path_argument(text: str) -> Path:
+    """``type=`` of a file or folder option: an empty string is an error (``Path("")`` is the current folder)."""
+    if not text:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a file or folder name")
+    return Path(text)
 
 
 class _Parser(argparse.ArgumentParser):

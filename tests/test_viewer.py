@@ -532,6 +532,7 @@ def test_command_prints_the_url_serves_and_stops_on_ctrl_c(files):
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     command = [sys.executable, "-m", "qpreach.cli", "view", str(files["filtered"]), str(files["missing"])]
+    command.append("--keep-going")  # serve the readable file; without it the missing one is exit status 2
     process = subprocess.Popen(
         [*command, "--port", str(port)],
         stdout=subprocess.PIPE,

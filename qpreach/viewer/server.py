@@ -829,6 +829,7 @@ def serve(
     capture_options: CaptureOptions | None = None,
     joints: str | None = None,
     save_dir: str | os.PathLike[str] = ".",
+    keep_going: bool = True,
 ) -> Viewer:
     """Serve a Viser page over motion files (or :class:`~qpreach.motion.Motion` objects) on one timeline.
 
@@ -844,13 +845,19 @@ def serve(
         capture_options: how the captures are chosen, aligned and placed (default: :class:`CaptureOptions`).
         joints: joints to plot (names or patterns, comma-separated); default: the most bound-active ones.
         save_dir: folder of the videos and pictures the page exports.
+        keep_going: serve what can be read and report the rest in the page; ``False``: a file that cannot be
+            read is a :class:`ViewerError` before the server starts (``qpreach view`` without ``--keep-going``).
 
     Raises:
-        ViewerError: the server cannot listen on ``host``:``port`` (not a local address, privileged port).
+        ViewerError: the server cannot listen on ``host``:``port`` (not a local address, privileged port), or
+            a file cannot be read and ``keep_going`` is false.
     """
+    captures = list(captures)
     tracks, errors = load_tracks(sources, frame=frame)
+    given = len(tracks) + len(errors) + len(captures)
     reference = next((t for t in tracks if t.robot is not None), None)
     notes: list[str] = []
+    problems: list[str] = []
     for capture in captures:
         try:
             loaded = load_capture_track(capture, capture_options or CaptureOptions(), reference)
@@ -859,7 +866,11 @@ def serve(
             continue
         tracks.append(loaded.track)
         notes.extend(f"{capture}: {note}" for note in loaded.notes)
-        errors.extend(one_line(f"{capture}: {problem}") for problem in loaded.problems)
+        problems.extend(one_line(f"{capture}: {problem}") for problem in loaded.problems)
+    if errors and not keep_going:
+        unread = f"{len(errors)} of {given} file(s) cannot be shown: " if given > 1 else ""
+        raise ViewerError(f"{unread}{'; '.join(errors)} (--keep-going serves the others)")
+    errors.extend(problems)  # shown in the page, not a reason to stop
     number_repeated_names(tracks)
     viewer = Viewer(
         tracks,
