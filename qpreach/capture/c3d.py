@@ -34,8 +34,11 @@ __all__ = ["C3DHeader", "read_c3d", "read_c3d_header"]
 
 #: the second byte of every C3D file
 C3D_KEY = 0x50
-#: memory (bytes) the ezc3d process may use: a base for Python, numpy and ezc3d, plus a multiple of the file
-WORKER_MEMORY = (2 * 2**30, 64)
+#: address space (bytes) the ezc3d process may use: a base for Python, numpy and ezc3d (their virtual size,
+#: with one BLAS thread), plus a multiple of the file's size
+WORKER_MEMORY = (4 * 2**30, 64)
+#: the worker needs no threads: one BLAS thread keeps its virtual size, and start-up, small
+WORKER_ENVIRONMENT = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: time (s) ezc3d may take: a base plus one second per MB of file
 WORKER_TIME = (60.0, 1e-6)
 
@@ -127,6 +130,7 @@ def _run_ezc3d(path: Path) -> dict[str, np.ndarray]:
                 text=True,
                 timeout=timeout,
                 check=False,
+                env={**os.environ, **WORKER_ENVIRONMENT},
             )
         except subprocess.TimeoutExpired:
             raise CaptureError(f"cannot read C3D file {path}: ezc3d took more than {timeout:.0f} s") from None

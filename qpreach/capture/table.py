@@ -176,7 +176,8 @@ def _read_rows(path: Path, delimiter: str | None) -> tuple[list[str], list[list[
     if sep is None:
         parsed = [line.split() for _, line in numbered]
     else:
-        parsed = list(csv.reader([line for _, line in numbered], delimiter=sep))
+        # one record per line: a stray quote must not join lines into one record
+        parsed = [next(csv.reader([line], delimiter=sep), []) for _, line in numbered]
     header = [name.strip() for name in parsed[0]]
     rows = parsed[1:]
     line_numbers = [n for n, _ in numbered[1:]]
