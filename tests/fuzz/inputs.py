@@ -129,15 +129,21 @@ def one_line_error(err: str, command: str | None) -> str:
     return lines[0]
 
 
+class Hang(BaseException):
+    """Raised into code that runs past its deadline (a BaseException: no ``except OSError`` or ``except
+    Exception`` of the code under test can take it for an error of its own)."""
+
+
 @contextlib.contextmanager
 def deadline(seconds: float, what: str) -> Iterator[None]:
-    """Fail with ``TimeoutError`` if the block takes longer than ``seconds`` (a hang, e.g. opening a FIFO)."""
+    """Raise :class:`Hang` if the block takes longer than ``seconds`` (e.g. it opens a FIFO and blocks), and
+    again every second after, in case the code under test catches it."""
 
     def expired(signum: int, frame: object) -> None:
-        raise TimeoutError(f"{what} still running after {seconds} s: it hangs")
+        raise Hang(f"{what} still running after {seconds} s: it hangs")
 
     previous = signal.signal(signal.SIGALRM, expired)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    signal.setitimer(signal.ITIMER_REAL, seconds, 1.0)
     try:
         yield
     finally:
