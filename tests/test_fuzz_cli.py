@@ -266,6 +266,11 @@ CASES = [
         ["1 of 2 file(s)", "zlib.npz", "corrupt"],
     ),
     ("view-fifo", ["view", "{in}/fifo.csv"], 2, ["fifo.csv is a FIFO"]),
+    # -- the other sub-commands' outputs --------------------------------------------------------------------------
+    ("export-osim-folder", ["export-osim", "{out}/no/h.osim"], 2, ["no"]),
+    ("robots-json", ["robots", "--json", "{out}/no/r.json", "{in}/absent.urdf"], 2, ["--json", "no"]),
+    ("study-spec", ["study", "{in}/absent.toml", "--out", "{out}"], 2, ["absent.toml"]),
+    ("study-out-fifo", ["study", "study_shelf", "--out", "{out}/fifo"], 2, ["fifo"]),
     # -- the command itself --------------------------------------------------------------------------------------
     ("no-command", [], 2, ["required: command"]),
     ("unknown-command", ["nope"], 2, ["invalid choice: 'nope'"]),
