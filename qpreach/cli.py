@@ -62,10 +62,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(command if command in COMMANDS else None).parse_args(argv)
+    if getattr(sys.stdout, "errors", None) == "strict" and hasattr(sys.stdout, "reconfigure"):
+        sys.stdout.reconfigure(
+            errors="backslashreplace"
+        )  # a file name that is not valid text must not crash a report
     try:
         return int(args._run(args) or 0)
     except QPReachError as exc:
-        print(f"qpreach {args.command}: error: {exc}", file=sys.stderr)
+        message = " ".join(
+            str(exc).split()
+        )  # one line, whatever the message quotes (a path, a library's text)
+        print(f"qpreach {args.command}: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"qpreach {args.command}: interrupted", file=sys.stderr)

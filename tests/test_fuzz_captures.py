@@ -97,23 +97,12 @@ def good_files(tmp_path_factory) -> dict[str, Path]:
     }
 
 
+@pytest.mark.parametrize("kind", ["csv", "trc"])
 @settings(FUZZ, max_examples=examples(80))
 @given(data=st.data())
-def test_mutated_csv_files(good_files, tmp_path, data):
-    path = tmp_path / "mutated.csv"
-    path.write_text(
-        mutate_text(data, good_files["csv"].read_text()), encoding="utf-8", errors="surrogatepass"
-    )
-    read_and_analyze(path)
-
-
-@settings(FUZZ, max_examples=examples(80))
-@given(data=st.data())
-def test_mutated_trc_files(good_files, tmp_path, data):
-    path = tmp_path / "mutated.trc"
-    path.write_text(
-        mutate_text(data, good_files["trc"].read_text()), encoding="utf-8", errors="surrogatepass"
-    )
+def test_mutated_text_captures(good_files, tmp_path, kind, data):
+    path = tmp_path / f"mutated.{kind}"
+    path.write_text(mutate_text(data, good_files[kind].read_text()), encoding="utf-8", errors="surrogatepass")
     read_and_analyze(path)
 
 
@@ -145,11 +134,12 @@ def test_inverted_bytes_of_a_c3d_file(good_files, tmp_path, offsets):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not LONG, reason="long run only (QPREACH_FUZZ=long): one ezc3d process per byte, ~30 min")
-def test_every_inverted_byte_of_a_c3d_file(good_files, tmp_path):
+@pytest.mark.skipif(not LONG, reason="long run only (QPREACH_FUZZ=long): one ezc3d process per case, ~10 min")
+def test_every_inverted_byte_of_the_c3d_header_and_parameters(good_files, tmp_path):
+    """Every byte of the header and parameter blocks (what ezc3d parses), every 16th of the point data."""
     good = good_files["c3d"].read_bytes()
     path = tmp_path / "inverted.c3d"
-    for offset in range(len(good)):
+    for offset in [*range(2048), *range(2048, len(good), 16)]:
         data = bytearray(good)
         data[offset] ^= 0xFF
         path.write_bytes(bytes(data))

@@ -113,6 +113,7 @@ CASES = [
     ("dev-null", ["analyze", "{in}/null.csv"], 2, ["null.csv is a character device"]),
     ("fifo", ["analyze", "{in}/fifo.csv"], 2, ["fifo.csv is a FIFO"]),
     ("empty", ["analyze", "{in}/empty.csv"], 2, ["empty.csv is empty"]),
+    ("newline-in-name", ["analyze", "{in}/two\nlines.csv"], 2, ["not found", "two lines.csv"]),
     ("not-utf8", ["analyze", "{in}/latin1.csv"], 2, ["latin1.csv is not utf-8-sig text", "offset"]),
     ("5-ps-samples", ["analyze", "{in}/ps.csv"], 2, ["cutoff 8 Hz", "2e+11 Hz", "time unit"]),
     ("1e300-sample", ["analyze", "{in}/far.csv"], 2, ["far.csv", "1e+300", "not a position", "frame 40"]),
