@@ -153,7 +153,10 @@ def test_arrays_of_the_wrong_kind_fail_cleanly(original, tmp_path, data):
     edited = write_npz(tmp_path / "arrays.npz", {k: v for k, v in arrays.items() if k != "header"}, header)
     motion = load_or_reject(edited)
     if motion is not None:
-        motion.positions("right_hand")  # what loads is consistent enough to use
+        try:  # what loads is usable, or says why not when the robot is rebuilt (q of another width)
+            motion.positions("right_hand")
+        except qr.MotionFileError as exc:
+            assert "configuration coordinates" in str(exc)
 
 
 @pytest.mark.parametrize(
