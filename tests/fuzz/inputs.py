@@ -39,14 +39,15 @@ def examples(default: int) -> int:
 
 # --- well-formed inputs ------------------------------------------------------------------------------------------
 def small_motion() -> qr.motion.Motion:
-    """A five-sample reach of human23's right hand (a 3 kB file: every byte of it can be corrupted in turn)."""
+    """A five-sample 3 cm reach of human23's right hand, no settling (a 3 kB file: every byte of it can be
+    corrupted in turn)."""
     robot = qr.load_robot("human23")
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, robot.q_rest)
     start = data.oMf[robot.frame_id("right_hand")]
-    goal = pin.SE3(start.rotation, start.translation + np.array([0.05, 0.0, 0.0]))
+    goal = pin.SE3(start.rotation, start.translation + np.array([0.03, 0.0, 0.0]))
     ik = qr.IK(robot, qr.FrameTask("right_hand"))
-    return track(ik, robot.q_rest, [reach("go", goal, 0.1)], rate=40.0)
+    return track(ik, robot.q_rest, [reach("go", goal, 0.1)], rate=40.0, settle=0.0)
 
 
 def reach_profile(rate: float, rest: float = 0.5, duration: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
