@@ -37,6 +37,7 @@ from .filter import SigmaFilter
 from .ik import IK
 from .motion import Motion, Movement
 from .obstacles import Obstacle
+from .paths import input_file
 from .poses import frame_pose
 from .reference import pose_distance, reach_duration
 from .release import Release
@@ -231,12 +232,16 @@ def available_experiments() -> list[str]:
     )
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def _read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    path = input_file(path, "task file", TaskFileError)  # a folder, a FIFO (open would block), ... by name
     try:
         with open(path, "rb") as handle:
             return tomllib.load(handle)
-    except FileNotFoundError:
-        raise TaskFileError(f"task file not found: {path}") from None
+    except UnicodeDecodeError as exc:
+        raise TaskFileError(
+            f"task file {path} is not UTF-8 text: byte {exc.object[exc.start : exc.start + 1]!r} at offset "
+            f"{exc.start}"
+        ) from None
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise TaskFileError(f"cannot read task file {path}: {exc}") from None
 
@@ -251,7 +256,9 @@ def _get(
     value = table[key]
     numeric = kind in (int, float, (int, float))
     if not isinstance(value, kind) or (numeric and isinstance(value, bool)):
-        raise TaskFileError(f"{where}: {key!r} must be {getattr(kind, '__name__', kind)}, got {value!r}")
+        raise TaskFileError(
+            f"{where}: {key!r} must be {_toml_kind(kind)}, got {value!r} ({_toml_kind(type(value))})"
+        )
     return value
 
 
@@ -280,15 +287,57 @@ def _check_entry(spec: object, keys: tuple[str, ...], what: str, where: str) -> 
         raise TaskFileError(f"{where}: {what} has unknown key {unknown[0]!r}; valid keys: {', '.join(keys)}")
 
 
+def _table(data: dict[str, Any], key: str, where: str, prefix: str = "") -> dict[str, Any]:
+    """The table ``data[key]`` (empty when absent), or :class:`TaskFileError` if it is another kind of value."""
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise TaskFileError(
+            f"{where}: [{prefix}{key}] must be a table, got {value!r} ({_toml_kind(type(value))})"
+        )
+    return value
+
+
+def _vector(value: Any, sizes: tuple[int, ...], what: str, where: str) -> np.ndarray:
+    """An array of ``sizes[k]`` real numbers, or :class:`TaskFileError` naming ``what``."""
+    ok = isinstance(value, list) and len(value) in sizes
+    ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) for v in value)
+    if not ok:
+        counts = " or ".join(str(n) for n in sizes)
+        raise TaskFileError(f"{where}: {what} needs an array of {counts} finite numbers, got {value!r}")
+    return np.array(value, dtype=float)
+
+
+#: how the messages name the Python types of TOML values
+_TOML_KINDS = {
+    bool: "true or false",
+    int: "an integer",
+    float: "a number",
+    (int, float): "a number",
+    str: "a string",
+    dict: "a table",
+    list: "an array",
+}
+
+
+def _toml_kind(kind: type | tuple[type, ...]) -> str:
+    """The TOML name of a Python type (``(int, float)`` is "a number"), never a class repr."""
+    if kind in _TOML_KINDS:
+        return _TOML_KINDS[kind]
+    if isinstance(kind, tuple):
+        return " or ".join(_toml_kind(k) for k in kind)
+    return "a date or time" if kind.__module__ == "datetime" else f"a {kind.__name__}"
+
+
 def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
     """The tuning in ``path`` (default: the shipped ``tasks/tuning.toml``)."""
-    path = task_file("tuning.toml") if path is None else Path(path)
+    path = task_file("tuning.toml") if path is None else path
     data = _read_toml(path)
     where = str(path)
     _check_keys(data, TUNING_KEYS, where)
     flt, task, posture, step, release, collision = (
-        data.get(k, {}) for k in ("filter", "task", "posture", "step", "release", "collision")
+        _table(data, k, where) for k in ("filter", "task", "posture", "step", "release", "collision")
     )
+    joint_gains = _table(posture, "joint_gain_per_s", where, "posture.")
     number = (int, float)
     law = _get(posture, "law", str, where, "constant")
     if law not in POSTURE_LAWS:
@@ -306,10 +355,7 @@ def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
             posture_cost=float(_get(posture, "cost", number, where)),
             metric=_get(step, "metric", str, where, "inertia"),
             solver=_get(step, "solver", str, where, None),
-            joint_gains=tuple(
-                (str(k), float(_get(posture.get("joint_gain_per_s", {}), k, number, where)))
-                for k in posture.get("joint_gain_per_s", {})
-            ),
+            joint_gains=tuple((str(k), float(_get(joint_gains, k, number, where))) for k in joint_gains),
             release=Release(
                 _get(release, "mechanism", str, where, "none"),
                 float(_get(release, "hold_gain", number, where, Release._field_defaults["hold_gain"])),
@@ -336,6 +382,10 @@ def load_tuning(path: str | os.PathLike[str] | None = None) -> Tuning:
 
 def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
     """Parse a task file: a shipped experiment name (see :func:`available_experiments`) or a path."""
+    if not isinstance(name_or_path, str | os.PathLike):
+        raise UnknownNameError(
+            "experiment", name_or_path, available_experiments(), hint="or a .toml task file"
+        )
     key = os.fspath(name_or_path)
     if key in available_experiments():
         path = task_file(f"{key}.toml")
@@ -354,12 +404,12 @@ def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
     seq = _get(data, "sequence", dict, where)
     sequence = _get(seq, "targets", list, where)
     for name in sequence:
-        if name not in targets:
+        if not isinstance(name, str) or name not in targets:
             raise TaskFileError(
                 f"{where}: sequence names unknown target {name!r}; targets: {', '.join(targets)}"
             )
-    duration = data.get("duration_s")
-    speed = data.get("mean_speed_m_s")
+    duration = _get(data, "duration_s", number, where, None)
+    speed = _get(data, "mean_speed_m_s", number, where, None)
     if (duration is None) == (speed is None):
         raise TaskFileError(f"{where}: give exactly one of duration_s and mean_speed_m_s")
     paper = dict(_get(data, "paper", dict, where, {}))
@@ -380,9 +430,9 @@ def load_experiment(name_or_path: str | os.PathLike[str]) -> Experiment:
         mean_speed=None if speed is None else float(speed),
         min_duration=float(_get(data, "min_duration_s", number, where, 0.5)),
         reference_heading=np.radians(
-            _get(data.get("orientation", {}), "reference_heading_deg", number, where, 0)
+            _get(_table(data, "orientation", where), "reference_heading_deg", number, where, 0)
         ),
-        robot_parameters=dict(data.get("robot_parameters", {})),
+        robot_parameters=dict(_table(data, "robot_parameters", where)),
         paper_numbers=paper,
         studied=_studied(paper, sequence, where),
         obstacles=_obstacles(data, where),
@@ -493,10 +543,11 @@ def _studied(paper: dict[str, Any], sequence: list[str], where: str) -> dict[str
 
 
 def _targets(data: dict[str, Any], where: str) -> dict[str, Target]:
-    layout = data.get("layout", {})
-    origin = np.asarray(layout.get("origin_m", [0.0, 0.0, 0.0]), dtype=float)
+    layout = _table(data, "layout", where)
+    origin = _vector(layout.get("origin_m", [0.0, 0.0, 0.0]), (3,), "layout origin_m", where)
     axes = [
-        np.asarray(layout.get(k, d), dtype=float) for k, d in (("x_axis", [1, 0, 0]), ("y_axis", [0, 1, 0]))
+        _vector(layout.get(k, d), (3,), f"layout {k}", where)
+        for k, d in (("x_axis", [1, 0, 0]), ("y_axis", [0, 1, 0]))
     ]
     axes.append(np.cross(*axes))
     table = _get(data, "targets", dict, where)
@@ -506,17 +557,13 @@ def _targets(data: dict[str, Any], where: str) -> dict[str, Target]:
     for name, spec in table.items():
         _check_entry(spec, TARGET_KEYS, f"target {name!r}", where)
         if "position_m" in spec:
-            position = np.asarray(spec["position_m"], dtype=float)
-            if position.shape != (3,):
-                raise TaskFileError(f"{where}: target {name!r}: position_m needs 3 numbers")
+            position = _vector(spec["position_m"], (3,), f"target {name!r}: position_m", where)
         elif "position_cm" in spec:
-            local = np.asarray(spec["position_cm"], dtype=float) / 100.0
-            if local.shape not in ((2,), (3,)):
-                raise TaskFileError(f"{where}: target {name!r}: position_cm needs 2 or 3 numbers")
+            local = _vector(spec["position_cm"], (2, 3), f"target {name!r}: position_cm", where) / 100.0
             position = origin + sum(c * axis for c, axis in zip(local, axes, strict=False))
         else:
             raise TaskFileError(f"{where}: target {name!r} needs position_m or position_cm")
-        heading = spec.get("heading_deg")
+        heading = _get(spec, "heading_deg", (int, float), where, None)
         out[name] = Target(name, position, None if heading is None else float(np.radians(heading)))
     return out
 
