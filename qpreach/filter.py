@@ -19,6 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .exceptions import InvalidParameterError, UnknownNameError
+from .values import is_real
+
+#: Largest threshold ε and max_damping λ_max accepted (units of σ): λ_max² overflowed at 1e300.
+MAX_FILTER_VALUE = 1e6
 
 
 def _quadratic(x: np.ndarray) -> np.ndarray:
@@ -68,12 +72,14 @@ class SigmaFilter:
     profile: str = "quadratic"
 
     def __post_init__(self) -> None:
-        for name in ("threshold", "max_damping"):
+        for name in ("threshold", "max_damping"):  # λ_max² must not overflow: 1e6 is far above any σ in m
             value = getattr(self, name)
-            if not isinstance(value, int | float | np.floating) or not np.isfinite(value) or value < 0:
-                raise InvalidParameterError(f"SigmaFilter {name} must be finite and >= 0, got {value!r}")
+            if not (is_real(value) and 0.0 <= value <= MAX_FILTER_VALUE):  # NaN fails too
+                raise InvalidParameterError(
+                    f"SigmaFilter {name} must be finite and >= 0 (at most {MAX_FILTER_VALUE:g}), got {value!r}"
+                )
             object.__setattr__(self, name, float(value))
-        if self.profile not in PROFILES:
+        if not isinstance(self.profile, str) or self.profile not in PROFILES:
             raise UnknownNameError("filter profile", self.profile, PROFILES)
 
     @classmethod
@@ -83,14 +89,12 @@ class SigmaFilter:
         """A filter whose ε and λ_max are fractions of a singular-value scale of the robot, e.g.
         :func:`qpreach.calibration.typical_sigma` (the median σ_max of ``J L⁻ᵀ`` over its workspace), so that one
         setting carries across robots: ``ε = threshold · sigma_scale``, ``λ_max = max_damping · sigma_scale``."""
-        if not isinstance(sigma_scale, int | float | np.floating) or not (
-            np.isfinite(sigma_scale) and sigma_scale > 0
-        ):
+        if not (is_real(sigma_scale) and np.isfinite(sigma_scale) and sigma_scale > 0):
             raise InvalidParameterError(
                 f"SigmaFilter sigma_scale must be finite and > 0, got {sigma_scale!r}"
             )
         for name, value in (("threshold", threshold), ("max_damping", max_damping)):
-            if not isinstance(value, int | float | np.floating) or not (np.isfinite(value) and value >= 0):
+            if not (is_real(value) and np.isfinite(value) and value >= 0):
                 raise InvalidParameterError(
                     f"SigmaFilter.relative {name} must be a finite fraction >= 0, got {value!r}"
                 )

@@ -45,10 +45,11 @@ from .exceptions import InvalidParameterError, SolverFailure, UnknownNameError
 from .filter import NO_FILTER, SigmaFilter
 from .limits import JointLimits
 from .qp import Box, Inequalities, Objective
-from .robot import Robot
+from .robot import MAX_COORDINATE, Robot
 from .solvers import check_solver, solve_daqp, solve_qp
 from .spectrum import Spectrum, spectrum
 from .tasks import ROW_TASKS, ComTask, FrameTask, PostureTask, RelativeFrameTask, fraction_per_step
+from .values import real_number
 
 __all__ = [
     "DEFAULT_NULLSPACE_COST",
@@ -74,8 +75,8 @@ POSTURE_SHARE_WITH_ROWS = 1e-2
 #: dense LAPACK solve instead (``qpreach bench`` measures both; DESIGN.md, "Computing it fast").
 DENSE_FILL = 0.6
 
-_NUMBER = (int, float, np.floating)
 _F64 = np.dtype(np.float64)
+_MAX_SQUARED = MAX_COORDINATE**2
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.Convention.WORLD
 
@@ -148,6 +149,64 @@ class _BoundTask(NamedTuple):
     row_weight: np.ndarray  # (dim,) the same, flat
 
 
+#: Longest control step (s): the velocity bounds ``v_max·dt`` must stay far from overflowing (dt = 7e307 did).
+MAX_DT = 1e3
+#: Largest ratio between the costs of two rows of one IK: the spectrum treats singular values below
+#: ``KERNEL_RTOL = 1e-6`` of the largest as zero, and a cost ratio of 1e6 made the cheaper rows vanish from the
+#: step (a position task beside an orientation cost of 1e6 did not move); 1e4 leaves 1e2 for the Jacobian's own
+#: spread.
+MAX_COST_RATIO = 1e4
+
+
+def _check_arguments(
+    robot: Any, tasks: Any, metric: Any, solver: Any, shortcut: Any, solver_options: Any
+) -> list[FrameTask | RelativeFrameTask | ComTask]:
+    """The tasks as a list, after checking the types of the IK's arguments and the spread of the task costs."""
+    if not isinstance(robot, Robot):
+        raise InvalidParameterError(f"robot must be a Robot (qpreach.load_robot), got {type(robot).__name__}")
+    if not isinstance(metric, str) or metric not in METRICS:
+        raise UnknownNameError("metric", metric, METRICS)
+    if solver is not None and not isinstance(solver, str):
+        raise InvalidParameterError(
+            f"solver must be a backend name or None, got {type(solver).__name__} {solver!r}"
+        )
+    if not isinstance(shortcut, bool | np.bool_):
+        raise InvalidParameterError(f"shortcut must be True or False, got {shortcut!r}")
+    if solver_options is not None and not (
+        isinstance(solver_options, dict) and all(isinstance(k, str) for k in solver_options)
+    ):
+        raise InvalidParameterError(
+            f"solver_options must be a dict of backend options, got {solver_options!r}"
+        )
+    given = tasks
+    try:
+        tasks = [tasks] if isinstance(tasks, ROW_TASKS) else None if isinstance(tasks, str) else list(tasks)
+    except TypeError:
+        tasks = None
+    if tasks is None:
+        raise InvalidParameterError(
+            f"tasks must be a FrameTask, RelativeFrameTask or ComTask or a list of them, got {type(given).__name__}"
+        )
+    if not tasks:
+        raise InvalidParameterError("IK needs at least one task (FrameTask, RelativeFrameTask or ComTask)")
+    for task in tasks:
+        if not isinstance(task, ROW_TASKS):
+            raise InvalidParameterError(
+                f"IK tasks must be FrameTask, RelativeFrameTask or ComTask objects, got {type(task).__name__}"
+            )
+    costs = [
+        (float(w), getattr(task, "frame", "the centre of mass")) for task in tasks for w in task.rows.weight
+    ]
+    (low, low_frame), (high, high_frame) = min(costs), max(costs)
+    if high > MAX_COST_RATIO * low:
+        raise InvalidParameterError(
+            f"the task costs span a factor {high / low:.3g} (from {low:g} on {low_frame!r} to {high:g} on "
+            f"{high_frame!r}): beyond {MAX_COST_RATIO:g} the cheaper rows are lost to rounding in the step; "
+            "bring the costs closer"
+        )
+    return tasks
+
+
 def _factor_fill(model: pin.Model) -> float:
     """Non-zeros of the Cholesky factor of M(q) over those of a dense triangle: the factor's row of a velocity
     coordinate spans the coordinates of its joint's supporting chain (Featherstone's branch-induced sparsity)."""
@@ -195,18 +254,7 @@ class IK:
         solver_options: dict[str, Any] | None = None,
         constraints: Sequence[Constraint] = (),
     ) -> None:
-        if metric not in METRICS:
-            raise UnknownNameError("metric", metric, METRICS)
-        tasks = [tasks] if isinstance(tasks, ROW_TASKS) else list(tasks)
-        if not tasks:
-            raise InvalidParameterError(
-                "IK needs at least one task (FrameTask, RelativeFrameTask or ComTask)"
-            )
-        for task in tasks:
-            if not isinstance(task, ROW_TASKS):
-                raise InvalidParameterError(
-                    f"IK tasks must be FrameTask, RelativeFrameTask or ComTask objects, got {type(task).__name__}"
-                )
+        tasks = _check_arguments(robot, tasks, metric, solver, shortcut, solver_options)
         self.constraints = list(constraints)
         for constraint in self.constraints:
             if not isinstance(constraint, Constraint):
@@ -322,12 +370,18 @@ class IK:
         """The stages up to the closed form and the bounds: ``(q, J, c_p, M, scale, spectrum, x₀, lower, upper,
         found)``, ``q`` checked, ``found`` the constraints' rows (:class:`~qpreach.constraints.ConstraintRows`) or
         ``None``."""
+        # vdot: the one reduction that neither warns on an overflowing square nor lets NaN through the bound
         if not (
-            type(q) is np.ndarray and q.shape == self._q_shape and q.dtype == _F64 and math.isfinite(q @ q)
+            type(q) is np.ndarray
+            and q.shape == self._q_shape
+            and q.dtype == _F64
+            and np.vdot(q, q) <= _MAX_SQUARED
         ):
             q = self.robot.check_configuration(q)  # converts, or says what is wrong
-        if not (isinstance(dt, _NUMBER) and math.isfinite(dt) and dt > 0.0):
-            raise InvalidParameterError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+        if type(dt) is not float:  # every real number type is a time step (np.int64, np.float32, ...)
+            dt = real_number(dt, "dt (s)")
+        if not 0.0 < dt <= MAX_DT:  # NaN fails too
+            raise InvalidParameterError(f"dt must be a number of seconds in (0, {MAX_DT:g}], got {dt!r}")
         J, e = self._task_rows(q, dt)
         z, c_p = self._posture_term(q, dt)
         M, scale, WiJt = self._metric(q, J)

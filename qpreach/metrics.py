@@ -48,7 +48,9 @@ from scipy.interpolate import make_interp_spline
 from .exceptions import InvalidParameterError
 from .poses import check_rotations
 from .reference import HALF_TURN_TOLERANCE
+from .robot import MAX_COORDINATE
 from .timelaw import minimum_jerk
+from .values import real_array
 
 __all__ = [
     "chord_length",
@@ -73,10 +75,7 @@ __all__ = [
 
 
 def _points(points: ArrayLike, what: str = "points") -> np.ndarray:
-    try:
-        arr = np.asarray(points, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{what} must be a numeric (N, 3) array") from None
+    arr = real_array(points, what)
     if arr.ndim != 2 or arr.shape[1] not in (2, 3):
         raise InvalidParameterError(f"{what} must have shape (N, 3) or (N, 2), got {arr.shape}")
     if arr.shape[0] < 2:
@@ -86,6 +85,8 @@ def _points(points: ArrayLike, what: str = "points") -> np.ndarray:
         raise InvalidParameterError(
             f"{what} has non-finite samples at {bad.size} indices (first {bad[0]}); fill or cut gaps first"
         )
+    if np.abs(arr).max() > MAX_COORDINATE:
+        raise InvalidParameterError(f"{what} has coordinates beyond {MAX_COORDINATE:g} m: not positions")
     return arr
 
 
@@ -98,10 +99,7 @@ def _chord(arr: np.ndarray, what: str = "path") -> tuple[np.ndarray, float]:
 
 
 def _rotations(rotations: ArrayLike, what: str = "rotations") -> np.ndarray:
-    try:
-        arr = np.asarray(rotations, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{what} must be a numeric (N, 3, 3) array") from None
+    arr = real_array(rotations, f"{what} ((N, 3, 3) array)")
     if arr.ndim != 3 or arr.shape[1:] != (3, 3):
         raise InvalidParameterError(f"{what} must have shape (N, 3, 3), got {arr.shape}")
     if arr.shape[0] < 2:
@@ -110,10 +108,7 @@ def _rotations(rotations: ArrayLike, what: str = "rotations") -> np.ndarray:
 
 
 def _rotation(rotation: ArrayLike, what: str) -> np.ndarray:
-    try:
-        arr = np.asarray(rotation, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{what} must be a numeric 3×3 matrix") from None
+    arr = real_array(rotation, f"{what} (3×3 matrix)")
     if arr.shape != (3, 3):
         raise InvalidParameterError(f"{what} must have shape (3, 3), got {arr.shape}")
     check_rotations(arr[None], what, InvalidParameterError)
@@ -121,10 +116,7 @@ def _rotation(rotation: ArrayLike, what: str) -> np.ndarray:
 
 
 def _times(times: ArrayLike, count: int) -> np.ndarray:
-    try:
-        t = np.asarray(times, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidParameterError("times must be a numeric 1-D array of seconds") from None
+    t = real_array(times, "times (1-D array, s)")
     if t.shape != (count,):
         raise InvalidParameterError(f"times must have shape ({count},) to match the samples, got {t.shape}")
     if not np.all(np.isfinite(t)):
@@ -287,7 +279,7 @@ def time_profile_error(times: ArrayLike, progress: ArrayLike) -> float:
     the squared difference is a trapezoidal time integral divided by the duration, so that it does not depend
     on how densely the samples are spaced. Dimensionless (fraction of the whole move).
     """
-    s = np.asarray(progress, dtype=float)
+    s = real_array(progress, "progress (1-D array)")
     if s.ndim != 1 or s.size < 2:
         raise InvalidParameterError(
             f"progress must be a 1-D array of at least 2 samples, got shape {s.shape}"
@@ -468,10 +460,7 @@ def joint_path_length(q_path: ArrayLike, metric_matrices: ArrayLike | None = Non
         metric_matrices: ``None`` (``W = I``), one (n, n) matrix, (T, n, n) per sample (interval ``k`` uses the
             mean of ``W_k`` and ``W_{k+1}``, the trapezoidal rule) or (T − 1, n, n) per interval.
     """
-    try:
-        q = np.asarray(q_path, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidParameterError("q_path must be a numeric (T, n) array") from None
+    q = real_array(q_path, "q_path ((T, n) array)")
     if q.ndim != 2 or q.shape[0] < 2:
         raise InvalidParameterError(f"q_path must have shape (T, n) with T ≥ 2, got {q.shape}")
     if not np.all(np.isfinite(q)):
@@ -481,7 +470,7 @@ def joint_path_length(q_path: ArrayLike, metric_matrices: ArrayLike | None = Non
     if metric_matrices is None:
         quad = np.einsum("ki,ki->k", dq, dq)
     else:
-        w = np.asarray(metric_matrices, dtype=float)
+        w = real_array(metric_matrices, "metric_matrices")
         if w.shape == (n, n):
             w = np.broadcast_to(w, (len(dq), n, n))
         elif w.shape == (len(q), n, n):

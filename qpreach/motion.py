@@ -29,6 +29,7 @@ from .exceptions import InvalidParameterError, MotionFileError, UnknownFrameErro
 from .joints import length_coordinates
 from .paths import input_file
 from .robot import Robot, robot_from_source
+from .values import real_array
 
 FORMAT = "qpreach-motion"
 FORMAT_VERSION = 1
@@ -111,7 +112,7 @@ class Motion:
                 "singular direction and step"
             )
         if self.active is not None:
-            self.active = _real(self.active, "active", (steps, None)).astype(bool)
+            self.active = _real(self.active, "active", (steps, None), flags=True).astype(bool)
         for name in ("solver", "status"):
             value = getattr(self, name)
             if value is not None:
@@ -328,14 +329,15 @@ class Motion:
 
 
 # -- checks of the contents, shared by the constructor and Motion.load -------------------------------------------
-def _real(value: Any, name: str, shape: tuple[int | None, ...], finite: bool = True) -> np.ndarray:
-    """``value`` as a float array of ``shape`` (``None``: any size), else :class:`InvalidParameterError`."""
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError) as exc:  # ragged nested lists
-        raise InvalidParameterError(f"{name} is not an array of numbers ({exc})") from None
-    if arr.dtype.kind not in "biuf":
-        raise InvalidParameterError(f"{name} must hold real numbers, got an array of {arr.dtype}")
+def _real(
+    value: Any, name: str, shape: tuple[int | None, ...], finite: bool = True, flags: bool = False
+) -> np.ndarray:
+    """``value`` as a float array of ``shape`` (``None``: any size), else :class:`InvalidParameterError`;
+    ``flags``: true/false values are accepted too."""
+    if flags and isinstance(value, np.ndarray) and value.dtype == bool:
+        arr = value.astype(float)
+    else:
+        arr = real_array(value, name)
     if arr.ndim != len(shape) or any(n is not None and n != m for n, m in zip(shape, arr.shape, strict=True)):
         expected = "(" + ", ".join("any" if n is None else str(n) for n in shape) + ")"
         raise InvalidParameterError(f"{name} has shape {arr.shape}; expected {expected}")
@@ -363,7 +365,7 @@ def _times(value: Any) -> np.ndarray:
 
 
 def _configurations(value: Any, n: int) -> np.ndarray:
-    q = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    q = real_array(value, "q")
     if q.ndim == 1 and q.size in (0, n):  # no coordinate (captured markers), or one per sample
         q = q.reshape(n, -1)
     return _real(q, "q", (n, None))

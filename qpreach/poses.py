@@ -14,13 +14,15 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from .exceptions import InvalidTargetError, QPReachError
-from .robot import Robot
+from .robot import MAX_COORDINATE, Robot
+from .values import real_array
 
 __all__ = ["ROTATION_TOLERANCE", "as_se3", "check_rotations", "frame_pose", "rotation_defects"]
 
 #: Tolerance on ``‖RᵀR − I‖_F`` and ``|det R − 1|`` of an input rotation matrix.
 ROTATION_TOLERANCE = 1e-6
 _EYE = np.eye(3)
+_BOTTOM = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 def rotation_defects(rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -44,8 +46,14 @@ def check_rotations(
     rotations: np.ndarray, what: str, error: type[QPReachError] = InvalidTargetError
 ) -> np.ndarray:
     """``rotations`` (N, 3, 3) unchanged if every one is a proper rotation, else ``error`` naming the first."""
-    if not math.isfinite(float(rotations.ravel() @ rotations.ravel())):
-        raise error(f"{what} has non-finite entries")
+    # the entries of a rotation lie in [-1, 1]: checked first, so that the products below cannot overflow
+    size = float(np.vdot(rotations, rotations))  # vdot does not warn on an overflowing square: reported below
+    if not math.isfinite(size) or size > 3.0 * len(rotations) * (1.0 + ROTATION_TOLERANCE) ** 2:
+        if not math.isfinite(size) and not np.isfinite(rotations).all():
+            raise error(f"{what} has non-finite entries")
+        raise error(
+            f"{what} is not a proper rotation: its entries must lie in [-1, 1], the largest is {np.abs(rotations).max():.6g}"
+        )
     if len(rotations) == 1:
         one, det1 = _defects(rotations[0])
         if one <= ROTATION_TOLERANCE and abs(det1 - 1.0) <= ROTATION_TOLERANCE:
@@ -73,14 +81,23 @@ def as_se3(
         rotation, translation = target.rotation, target.translation  # pin.SE3 hands out copies
     else:
         try:
-            matrix = np.asarray(target, dtype=float)
-        except (TypeError, ValueError):
-            raise error(f"{what} must be a pinocchio.SE3 or a 4x4 matrix of numbers") from None
+            matrix = real_array(target, what, error)
+        except QPReachError as exc:
+            raise error(f"{exc}: a pinocchio.SE3 or a 4x4 matrix of real numbers is needed") from None
         if matrix.shape != (4, 4):
             raise error(f"{what} must be a pinocchio.SE3 or a 4x4 matrix, got shape {matrix.shape}")
         rotation, translation = matrix[:3, :3], matrix[:3, 3]
-    if not math.isfinite(translation @ translation):
+        if not np.abs(matrix[3] - _BOTTOM).max() <= ROTATION_TOLERANCE:  # NaN too
+            raise error(
+                f"{what} is not a homogeneous transform: its bottom row is {matrix[3].tolist()}, not [0, 0, 0, 1]"
+            )
+    size = translation @ translation
+    if not math.isfinite(size):
         raise error(f"{what} has non-finite entries")
+    if size > MAX_COORDINATE**2:
+        raise error(
+            f"{what} is at {math.sqrt(size):.3g} m from the origin, beyond {MAX_COORDINATE:g} m: not a position"
+        )
     check_rotations(rotation[None], f"{what} rotation", error)
     return pin.SE3(rotation, translation)
 

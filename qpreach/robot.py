@@ -63,6 +63,7 @@ from .joints import (
     normalisation_errors,
 )
 from .urdf import ParsedURDF, parse_urdf, read_urdf
+from .values import real_array
 
 #: Velocity limit (rad/s) of a revolute joint whose URDF has none (see :mod:`qpreach.joints`).
 DEFAULT_REVOLUTE_VELOCITY = DEFAULT_ROTATION_VELOCITY
@@ -76,6 +77,10 @@ NORM_TOLERANCE = 1e-6
 
 BUILTIN_ROBOTS = ("human23",)
 _F64 = np.dtype(np.float64)
+#: Largest magnitude of a configuration coordinate (rad or m) and of a target position (m): float64 still
+#: resolves 1e-7 there, and far beyond it the step's arithmetic overflows (q = 1e300, a target at 1e20 m)
+MAX_COORDINATE = 1e9
+_MAX_SQUARED = MAX_COORDINATE**2
 
 
 class LoadOptions(NamedTuple):
@@ -202,13 +207,12 @@ class Robot:
         a norm within :data:`NORM_TOLERANCE` of 1; they are not normalised silently.
         """
         if type(q) is np.ndarray and q.dtype is _F64 and q.shape == (self.model.nq,):
-            if math.isfinite(q @ q):  # finite iff every entry is (the step's fast path: one reduction)
+            # the fast path, one reduction: every |q_i| ≤ MAX_COORDINATE (NaN compares false; vdot, unlike dot
+            # and @, does not warn on a square that overflows: the slow path reports it)
+            if np.vdot(q, q) <= _MAX_SQUARED:
                 if not self._unit_parts or pin.isNormalized(self.model, q, NORM_TOLERANCE):
                     return q
-        try:
-            arr = np.asarray(q, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InvalidConfigurationError(f"{what} is not a numeric vector: {exc}") from None
+        arr = real_array(q, what, InvalidConfigurationError)
         if arr.shape != (self.model.nq,):
             raise InvalidConfigurationError(
                 f"{what} has shape {arr.shape}; robot {self.name!r} expects ({self.model.nq},)"
@@ -216,6 +220,12 @@ class Robot:
         if not np.all(np.isfinite(arr)):
             bad = [self._q_name(i) for i in np.flatnonzero(~np.isfinite(arr))]
             raise InvalidConfigurationError(f"{what} has non-finite entries at {', '.join(bad)}")
+        far = np.flatnonzero(np.abs(arr) > MAX_COORDINATE)
+        if far.size:
+            listed = ", ".join(f"{self._q_name(i)} = {arr[i]:g}" for i in far[:5])
+            raise InvalidConfigurationError(
+                f"{what} has coordinates beyond ±{MAX_COORDINATE:g} (rad or m): {listed}; not a configuration"
+            )
         if self._unit_parts:
             wrong = normalisation_errors(self.model, arr, NORM_TOLERANCE)
             if wrong:

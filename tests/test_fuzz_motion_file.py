@@ -190,7 +190,7 @@ def test_bad_headers_name_the_field(original, tmp_path, edit, message):
         ("t", lambda t: np.r_[t[:2], t[1], t[3:]], r"t must increase strictly: t\[2\]"),
         ("t", lambda t: np.r_[t[:2], np.nan, t[3:]], r"t\[2\] is nan"),
         ("t", lambda t: t[:, None], r"t has shape \(5, 1\)"),
-        ("q", lambda q: q.astype(complex), "q must hold real numbers"),
+        ("q", lambda q: q.astype(complex), "q must be numeric"),
         ("q", lambda q: q[:3], r"q has shape \(3, 23\); expected \(5, any\)"),
         ("sigma", lambda s: s[:, :2], "sigma has shape .* but alpha"),
         ("solver", lambda s: s[:1], "solver must be 4 strings"),

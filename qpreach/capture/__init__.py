@@ -50,6 +50,10 @@ def load_capture(path: str | os.PathLike[str], **options: Any) -> Capture:
         UnknownNameError: unsupported extension (the message lists the supported ones).
         CaptureError: the file cannot be imported (see the readers).
     """
+    if not isinstance(path, str | os.PathLike):
+        raise InvalidParameterError(
+            f"capture file must be a path (str or os.PathLike), got {type(path).__name__}"
+        )
     suffix = Path(path).suffix.lower()
     if suffix not in READERS:
         raise UnknownNameError("capture file extension", suffix or Path(path).name, READERS)

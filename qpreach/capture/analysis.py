@@ -28,8 +28,10 @@ from ..exceptions import (
 from ..metrics import movement_metrics
 from .capture import Capture, TrialLabel
 from .processing import (
+    BYTES_PER_SAMPLE,
     GAP_METHODS,
     MAX_ORDER,
+    MAX_SAMPLES,
     MIN_CUTOFF_RATIO,
     Gap,
     fill_gaps,
@@ -54,9 +56,6 @@ SUMMARISED = (
     "sparc",
     "max_speed_change",
 )
-#: most samples a trial is conditioned at (resampling, filtering, speed): about 140 bytes each at the peak
-MAX_SAMPLES = 5_000_000
-BYTES_PER_SAMPLE = 140
 
 
 class AnalysisSettings(NamedTuple):
@@ -67,7 +66,7 @@ class AnalysisSettings(NamedTuple):
         max_gap: longest occlusion filled (s).
         gap_method: ``"cubic"``, ``"pchip"`` or ``"linear"``.
         rate: resampling rate (Hz); ``None``: one over the median time step of each trial. A trial is
-            conditioned at most at :data:`MAX_SAMPLES` samples (checked for every trial before any work).
+            conditioned at most at :data:`~qpreach.capture.processing.MAX_SAMPLES` samples (checked for every trial before any work).
         cutoff: Butterworth design cutoff (Hz).
         order: Butterworth order (each pass).
         fraction: onset/offset threshold as a fraction of the movement's peak speed.

@@ -7,12 +7,14 @@ A sample is missing when any of its coordinates is NaN; NaN stays NaN through ev
 
 from __future__ import annotations
 
+import numbers
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..exceptions import InvalidParameterError, UnknownNameError
+from ..values import real_array, real_number
 
 GAP_METHODS = ("linear", "cubic", "pchip")
 #: narrowest low-pass cutoff, as a fraction of the sampling rate: below about 1e-9 the Butterworth design's
@@ -20,6 +22,10 @@ GAP_METHODS = ("linear", "cubic", "pchip")
 MIN_CUTOFF_RATIO = 1e-6
 #: highest Butterworth order per pass (order 1000 overflows in the design)
 MAX_ORDER = 10
+#: most samples a signal is conditioned at (resampling, filtering, speed): about 140 bytes each at the peak of
+#: an analysis (measured: 491 MB for 3.58 million samples)
+MAX_SAMPLES = 5_000_000
+BYTES_PER_SAMPLE = 140
 
 
 class Gap(NamedTuple):
@@ -45,7 +51,7 @@ class GapFill(NamedTuple):
 
 
 def _signal(values: ArrayLike, count: int | None = None) -> np.ndarray:
-    arr = np.asarray(values, dtype=float)
+    arr = real_array(values, "values")
     if arr.ndim not in (1, 2) or arr.shape[0] == 0:
         raise InvalidParameterError(f"values must have shape (T,) or (T, k), got {arr.shape}")
     if count is not None and arr.shape[0] != count:
@@ -54,7 +60,7 @@ def _signal(values: ArrayLike, count: int | None = None) -> np.ndarray:
 
 
 def _increasing_times(times: ArrayLike) -> np.ndarray:
-    t = np.asarray(times, dtype=float)
+    t = real_array(times, "times (s)")
     if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
         raise InvalidParameterError("times must be a finite, strictly increasing 1-D array of seconds")
     return t
@@ -94,9 +100,7 @@ def fill_gaps(times: ArrayLike, values: ArrayLike, max_gap: float, method: str =
 
     if method not in GAP_METHODS:
         raise UnknownNameError("gap-filling method", method, GAP_METHODS)
-    limit = float(max_gap)
-    if not np.isfinite(limit) or limit < 0.0:
-        raise InvalidParameterError(f"max_gap must be finite and ≥ 0 s, got {max_gap!r}")
+    limit = real_number(max_gap, "max_gap (s)", low=0.0)
     t = _increasing_times(times)
     arr = _signal(values, t.size).copy()
     gaps = missing_runs(t, arr)
@@ -144,9 +148,16 @@ def resample_uniform(
     """
     t = _increasing_times(times)
     arr = _signal(values, t.size)
-    hz = sampling_rate(t) if rate is None else float(rate)
+    hz = sampling_rate(t) if rate is None else real_number(rate, "rate (Hz)")
     if not np.isfinite(hz) or hz <= 0.0:
         raise InvalidParameterError(f"rate must be finite and > 0 Hz, got {rate!r}")
+    samples = (t[-1] - t[0]) * hz + 1.0
+    if samples > MAX_SAMPLES:
+        raise InvalidParameterError(
+            f"resampling {t[-1] - t[0]:.6g} s at {hz:g} Hz would give {samples:.3g} samples, more than the "
+            f"{MAX_SAMPLES:,} (about {MAX_SAMPLES * BYTES_PER_SAMPLE / 2**30:.1f} GiB) qpreach conditions at once; "
+            "lower the rate"
+        )
     grid = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * hz * (1 + 1e-12))) + 1) / hz
     flat = arr.reshape(t.size, -1)
     out = np.column_stack([np.interp(grid, t, flat[:, j]) for j in range(flat.shape[1])])
@@ -173,7 +184,7 @@ def lowpass(values: ArrayLike, rate: float, cutoff: float, order: int = 2) -> np
     """
     from scipy.signal import butter, sosfiltfilt
 
-    hz, fc = float(rate), float(cutoff)
+    hz, fc = real_number(rate, "rate (Hz)"), real_number(cutoff, "cutoff (Hz)")
     if not np.isfinite(hz) or hz <= 0.0:
         raise InvalidParameterError(f"rate must be finite and > 0 Hz, got {rate!r}")
     if not (0.0 < fc < hz / 2.0):
@@ -185,7 +196,7 @@ def lowpass(values: ArrayLike, rate: float, cutoff: float, order: int = 2) -> np
             f"cutoff {fc:g} Hz is below {MIN_CUTOFF_RATIO:g} of the sampling rate {hz:g} Hz: the filter "
             "cannot be computed that narrow (samples too close in time? check the time unit)"
         )
-    if not 1 <= int(order) <= MAX_ORDER:
+    if not (isinstance(order, numbers.Integral) and not isinstance(order, bool) and 1 <= order <= MAX_ORDER):
         raise InvalidParameterError(
             f"filter order must be from 1 to {MAX_ORDER} (higher Butterworth orders lose precision), got {order!r}"
         )

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..exceptions import InvalidParameterError
+from ..values import real_array, real_number
 
 
 class Segment(NamedTuple):
@@ -70,18 +71,21 @@ def segment_movements(
     """
     from scipy.signal import find_peaks
 
-    t = np.asarray(times, dtype=float)
-    v = np.asarray(speed, dtype=float)
+    t = real_array(times, "times (s)")
+    v = real_array(speed, "speed (m/s)")
     if t.ndim != 1 or v.shape != t.shape:
         raise InvalidParameterError(f"times and speed must be 1-D of equal length, got {t.shape}, {v.shape}")
     if np.any(np.diff(t) <= 0.0) or not np.all(np.isfinite(t)):
         raise InvalidParameterError("times must be finite and strictly increasing")
-    if not 0.0 < float(fraction) < 1.0:
+    fraction = real_number(fraction, "fraction", low=0.0, high=1.0)
+    if not 0.0 < fraction < 1.0:
         raise InvalidParameterError(f"fraction must lie in (0, 1), got {fraction!r}")
-    if threshold is not None and not float(threshold) > 0.0:
+    if threshold is not None and not real_number(threshold, "threshold (m/s)") > 0.0:
         raise InvalidParameterError(f"threshold must be > 0 m/s, got {threshold!r}")
-    if not float(min_peak_speed) > 0.0 or not float(min_duration) >= 0.0:
-        raise InvalidParameterError("min_peak_speed must be > 0 m/s and min_duration ≥ 0 s")
+    min_peak_speed = real_number(min_peak_speed, "min_peak_speed (m/s)")
+    min_duration = real_number(min_duration, "min_duration (s)", low=0.0)
+    if not min_peak_speed > 0.0:
+        raise InvalidParameterError(f"min_peak_speed must be > 0 m/s, got {min_peak_speed!r}")
     known = np.isfinite(v)
     # pad with -inf so that a recording cut while the speed still rises has its last sample as a peak
     padded = np.concatenate(([-np.inf], np.where(known, v, -np.inf), [-np.inf]))

@@ -62,7 +62,9 @@ class FrameTask(RowTask):
                     f"task on {frame!r}: give length_scale (orientation_cost = length_scale · position_cost) "
                     "or orientation_cost, not both"
                 )
-            delta = beta * check_costs(length_scale, "length_scale (m/rad)")[0]
+            delta = check_costs(
+                beta * check_costs(length_scale, "length_scale (m/rad)")[0], "length_scale × position_cost"
+            )
         else:
             delta = check_costs(0.0 if orientation_cost is None else orientation_cost, "orientation_cost")
         weight = np.concatenate([beta, delta])

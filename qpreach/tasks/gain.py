@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InvalidParameterError
+from ..values import real_array
 
 __all__ = ["check_rates", "fraction_per_step"]
 
@@ -23,10 +24,7 @@ def check_rates(value: float | npt.ArrayLike, what: str, zero: bool) -> float | 
 
     Raises :class:`InvalidParameterError` naming ``what`` otherwise (NaN, negative, wrong shape, not numbers).
     """
-    try:
-        rates = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidParameterError(f"{what} must be a number of 1/s, got {value!r}") from None
+    rates = np.array(real_array(value, what))
     low = "0 <=" if zero else "0 <"
     if rates.ndim > 1 or rates.size == 0 or np.isnan(rates).any() or (rates < 0.0).any():
         raise InvalidParameterError(f"{what} must be {low} k <= inf (1/s, scalar or 1-D), got {value!r}")

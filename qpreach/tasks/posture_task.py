@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InvalidConfigurationError, InvalidParameterError
+from ..values import MAX_COST, real_array, real_number
 from .gain import check_rates
 
 __all__ = ["DEFAULT_POSTURE_GAIN", "PostureTask"]
@@ -39,14 +40,12 @@ class PostureTask:
         self, q_ref: npt.ArrayLike, gain: float | npt.ArrayLike = DEFAULT_POSTURE_GAIN, cost: float = 1e-2
     ) -> None:
         self.gain = gain
-        try:
-            valid_cost = bool(np.isfinite(cost) and cost > 0.0)
-        except TypeError:
-            valid_cost = False
-        if not valid_cost:
-            raise InvalidParameterError(f"posture cost must be finite and > 0, got {cost!r}")
+        self.cost = real_number(cost, "posture cost", low=0.0, high=MAX_COST)
+        if self.cost == 0.0:
+            raise InvalidParameterError(
+                f"posture cost must be > 0 (it keeps the QP strictly convex), got {cost!r}"
+            )
         self.q_ref = q_ref
-        self.cost = float(cost)
 
     @property
     def q_ref(self) -> np.ndarray:
@@ -55,10 +54,7 @@ class PostureTask:
 
     @q_ref.setter
     def q_ref(self, value: npt.ArrayLike) -> None:
-        try:
-            q_ref = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise InvalidConfigurationError(f"posture q_ref is not a numeric vector: {value!r}") from None
+        q_ref = np.array(real_array(value, "posture q_ref", InvalidConfigurationError))
         q_ref.flags.writeable = False  # changed by assignment only, which IK sees
         self._q_ref = q_ref
 

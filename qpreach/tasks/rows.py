@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InvalidParameterError
+from ..values import MAX_COST, real_array
 from .gain import check_rates
 
 __all__ = ["RowTask", "TaskRows", "check_costs"]
@@ -26,13 +27,17 @@ class TaskRows(NamedTuple):
 
 
 def check_costs(value: float | npt.ArrayLike, name: str) -> np.ndarray:
-    """``value`` as 3 costs (a scalar broadcast), each finite and ≥ 0; else :class:`InvalidParameterError`."""
+    """``value`` as 3 costs (a scalar broadcast), each from 0 to :data:`~qpreach.values.MAX_COST`; else
+    :class:`InvalidParameterError`."""
     try:
-        cost = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
-    except (TypeError, ValueError):
-        cost = np.full(3, np.nan)  # not numbers, or not 1 or 3 of them
-    if not np.all(np.isfinite(cost)) or np.any(cost < 0):
-        raise InvalidParameterError(f"{name} must be finite and >= 0 (scalar or 3 values), got {value!r}")
+        cost = np.broadcast_to(real_array(value, name), (3,)).copy()
+    except (InvalidParameterError, ValueError):
+        cost = np.full(3, np.nan)  # not real numbers, or not 1 or 3 of them
+    if not np.all(np.isfinite(cost)) or np.any(cost < 0) or np.any(cost > MAX_COST):
+        raise InvalidParameterError(
+            f"{name} must be finite, from 0 to {MAX_COST:g} (scalar or 3 values; beyond it the step's Hessian loses the "
+            f"other rows to rounding), got {value!r}"
+        )
     return cost
 
 

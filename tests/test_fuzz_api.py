@@ -1,0 +1,223 @@
+"""Hypothesis over the public API's argument types and values: each argument of each public call is replaced by
+values of every kind (None, bools, huge and non-finite numbers, complex numbers, text, lists and arrays of any
+shape and dtype, numpy scalars). Every call either works, and what it built works too, or raises a
+QPReachError; never a raw Python error or a numpy warning."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from fuzz.inputs import examples
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+import qpreach as qr
+from qpreach import capture, experiment, metrics
+from qpreach.capture import fill_gaps, lowpass, resample_uniform, sampling_rate, segment_movements
+from qpreach.motion import Motion
+
+FUZZ = settings(
+    deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+)
+
+numbers = st.one_of(
+    st.integers(-(2**70), 2**70),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.complex_numbers(max_magnitude=1e3),
+    st.sampled_from([0, 1, -1, 0.0, 1e-300, 1e300, -1e300, 1e20, 1e100]),
+    st.sampled_from(
+        [np.int64(1), np.float32(0.01), np.float64(2.0), np.int8(-3), np.uint64(5), np.bool_(True)]
+    ),
+)
+anything = st.one_of(
+    st.none(),
+    st.booleans(),
+    numbers,
+    st.text(max_size=5),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=8),
+    st.lists(st.lists(st.integers(-3, 3), max_size=4), max_size=4),
+    hnp.arrays(
+        dtype=st.sampled_from([np.float64, np.float32, np.int64, np.bool_, np.complex128, np.dtype("U2")]),
+        shape=hnp.array_shapes(min_dims=0, max_dims=3, max_side=9),
+    ),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+)
+
+
+@pytest.fixture(scope="module")
+def panda() -> tuple[qr.Robot, pin.SE3]:
+    robot = qr.load_robot("panda")
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_rest)
+    start = data.oMf[robot.frame_id(robot.end_effector)].copy()
+    return robot, pin.SE3(start.rotation, start.translation + np.array([0.05, -0.02, 0.03]))
+
+
+def call(fn: Callable[[], Any]) -> Any:
+    """``fn()``; a QPReachError is a clean refusal (``None``), anything else raw fails the test."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        warnings.simplefilter("error", np.exceptions.ComplexWarning)
+        try:
+            return fn()
+        except qr.QPReachError as exc:
+            assert str(exc)  # says something
+            return None
+
+
+def step_works(robot: qr.Robot, target: pin.SE3, task: qr.FrameTask | None = None, **ik_args: Any) -> None:
+    """What an accepted argument built can take a step (or refuse it cleanly)."""
+    task = task or qr.FrameTask(robot.end_effector)
+    if task.target is None:
+        task.set_target(target)
+    ik = call(lambda: qr.IK(robot, [task], **ik_args))
+    if ik is not None:
+        step = call(lambda: ik.step(robot.q_rest, 0.01))
+        if step is not None:
+            assert np.all(np.isfinite(step.dq))
+
+
+FRAME_TASK_ARGUMENTS = ("position_cost", "orientation_cost", "gain", "length_scale")
+
+
+@settings(FUZZ, max_examples=examples(150))
+@given(name=st.sampled_from(FRAME_TASK_ARGUMENTS), value=anything)
+def test_frame_task_arguments(panda, name, value):
+    robot, target = panda
+    task = call(lambda: qr.FrameTask(robot.end_effector, **{name: value}))
+    if task is not None:
+        step_works(robot, target, task)
+
+
+@settings(FUZZ, max_examples=examples(80))
+@given(value=anything | st.builds(lambda a: np.eye(4) * a, numbers))
+def test_set_target(panda, value):
+    robot, target = panda
+    task = qr.FrameTask(robot.end_effector)
+    if call(lambda: task.set_target(value)) is None and task.target is not None:
+        step_works(robot, target, task)
+
+
+@settings(FUZZ, max_examples=examples(120))
+@given(name=st.sampled_from(["q_ref", "gain", "cost"]), value=anything)
+def test_posture_task_arguments(panda, name, value):
+    robot, target = panda
+    args = {"q_ref": robot.q_rest, "gain": 1.0, "cost": 1e-2, name: value}
+    posture = call(lambda: qr.PostureTask(**args))
+    if posture is not None:
+        step_works(robot, target, posture=posture)
+
+
+@settings(FUZZ, max_examples=examples(120))
+@given(name=st.sampled_from(["threshold", "max_damping", "profile"]), value=anything)
+def test_sigma_filter_arguments(panda, name, value):
+    robot, target = panda
+    args = {"threshold": 0.1, "max_damping": 1.0, "profile": "quadratic", name: value}
+    flt = call(lambda: qr.SigmaFilter(**args))
+    if flt is not None:
+        step_works(robot, target, filter=flt)
+
+
+IK_ARGUMENTS = ("robot", "tasks", "posture", "filter", "metric", "solver", "shortcut", "solver_options")
+
+
+@settings(FUZZ, max_examples=examples(120))
+@given(name=st.sampled_from(IK_ARGUMENTS), value=anything)
+def test_ik_arguments(panda, name, value):
+    robot, target = panda
+    task = qr.FrameTask(robot.end_effector)
+    task.set_target(target)
+    args: dict[str, Any] = {"robot": robot, "tasks": [task], name: value}
+    ik = call(lambda: qr.IK(**args))
+    if ik is not None:
+        call(lambda: ik.step(robot.q_rest, 0.01))
+
+
+@settings(FUZZ, max_examples=examples(150))
+@given(
+    name=st.sampled_from(["q", "dt"]),
+    value=anything | hnp.arrays(np.float64, 8, elements=st.floats(allow_nan=True, allow_infinity=True)),
+)
+def test_step_arguments(panda, name, value):
+    robot, target = panda
+    task = qr.FrameTask(robot.end_effector)
+    task.set_target(target)
+    ik = qr.IK(robot, [task])
+    args = {"q": robot.q_rest, "dt": 0.01, name: value}
+    step = call(lambda: ik.step(**args))
+    if step is not None:
+        assert np.all(np.isfinite(step.dq)) and np.all(np.isfinite(step.q))
+
+
+def times_for(x: Any) -> np.ndarray:
+    """Sample times (s) for as many samples as ``x`` has (whatever ``x`` is)."""
+    try:
+        return np.arange(len(x)) * 0.01
+    except TypeError:
+        return np.zeros(1)
+
+
+METRICS = [
+    metrics.linearity_index,
+    metrics.hand_path_ratio,
+    metrics.path_length,
+    metrics.progress_along_chord,
+    metrics.max_geodesic_distance,
+    metrics.progress_along_geodesic,
+    lambda x: metrics.rotation_distance(x, np.eye(3)),
+    lambda x: metrics.speed_peak_ratio(times_for(x), x),
+    lambda x: metrics.time_profile_error(np.linspace(0, 1, 11), x),
+    metrics.joint_path_length,
+    lambda x: metrics.movement_metrics(times_for(x), x),
+]
+
+
+@settings(FUZZ, max_examples=examples(200))
+@given(k=st.integers(0, len(METRICS) - 1), value=anything)
+def test_metrics_arguments(k, value):
+    call(lambda: METRICS[k](value))
+
+
+SIGNALS = [
+    lambda v: fill_gaps(np.arange(10) * 0.01, v, 0.05),
+    lambda v: fill_gaps(v, np.zeros((10, 3)), 0.05),
+    lambda v: lowpass(v, 100.0, 8.0),
+    lambda v: lowpass(np.zeros((20, 3)), v, 8.0),
+    lambda v: lowpass(np.zeros((20, 3)), 100.0, v),
+    lambda v: lowpass(np.zeros((20, 3)), 100.0, 8.0, v),
+    lambda v: resample_uniform(v, np.zeros(10)),
+    lambda v: resample_uniform(np.arange(10) * 0.01, np.zeros(10), v),
+    sampling_rate,
+    lambda v: segment_movements(np.arange(10) * 0.01, v),
+    lambda v: segment_movements(np.arange(10) * 0.01, np.zeros(10), fraction=v),
+]
+
+
+@settings(FUZZ, max_examples=examples(200))
+@given(k=st.integers(0, len(SIGNALS) - 1), value=anything)
+def test_signal_processing_arguments(k, value):
+    with np.errstate(all="ignore"):  # a signal of 1e300 may overflow inside scipy: only the outcome counts
+        call(lambda: SIGNALS[k](value))
+
+
+@settings(FUZZ, max_examples=examples(120))
+@given(name=st.sampled_from(["t", "q", "robot", "targets", "markers", "movements", "meta"]), value=anything)
+def test_motion_arguments(name, value, tmp_path_factory):
+    args: dict[str, Any] = {"t": np.arange(3) * 0.1, "q": np.zeros((3, 0)), name: value}
+    motion = call(lambda: Motion(**args))
+    if motion is not None:
+        path = tmp_path_factory.mktemp("motion") / "m.npz"
+        call(lambda: motion.save(path))
+
+
+@settings(FUZZ, max_examples=examples(60))
+@given(value=anything)
+def test_file_paths_of_any_type(value):
+    for reader in (Motion.load, qr.load_robot, capture.load_capture, experiment.load_tuning):
+        call(lambda reader=reader: reader(value))
