@@ -221,3 +221,167 @@ def test_motion_arguments(name, value, tmp_path_factory):
 def test_file_paths_of_any_type(value):
     for reader in (Motion.load, qr.load_robot, capture.load_capture, experiment.load_tuning):
         call(lambda reader=reader: reader(value))
+
+
+def issue_cases(robot: qr.Robot, target: pin.SE3) -> list[tuple[str, Callable[[], Any], type, str]]:
+    """The API items of issue 13 (C6, W4, unclear messages): call, error class, words of the message."""
+    ee = robot.end_effector
+
+    def task(**kwargs: Any) -> qr.FrameTask:
+        t = qr.FrameTask(ee, **kwargs)
+        t.set_target(target)
+        return t
+
+    def step(q: Any = None, dt: Any = 0.01, **kwargs: Any) -> qr.Step:
+        return qr.IK(robot, [task(**kwargs)]).step(robot.q_rest if q is None else q, dt)
+
+    far = pin.SE3(target.rotation, np.array([1e20, 0.0, 0.0]))
+    bottom = target.homogeneous.copy()
+    bottom[3] = 5.0
+    return [
+        (
+            "position_cost=[1, 2]",
+            lambda: qr.FrameTask(ee, position_cost=[1, 2]),
+            qr.InvalidParameterError,
+            "position_cost must be finite",
+        ),
+        (
+            "position_cost='a'",
+            lambda: qr.FrameTask(ee, position_cost="a"),
+            qr.InvalidParameterError,
+            "got 'a'",
+        ),
+        (
+            "position_cost=[[1, 2, 3]]",
+            lambda: qr.FrameTask(ee, position_cost=[[1, 2, 3]]),
+            qr.InvalidParameterError,
+            "[[1, 2, 3]]",
+        ),
+        (
+            "gain='a'",
+            lambda: qr.FrameTask(ee, gain="a"),
+            qr.InvalidParameterError,
+            "task gain must be numeric",
+        ),
+        (
+            "gain=None",
+            lambda: qr.FrameTask(ee, gain=None),
+            qr.InvalidParameterError,
+            "task gain must be numeric",
+        ),
+        (
+            "gain=[.5, .5]",
+            lambda: qr.FrameTask(ee, gain=[0.5, 0.5]),
+            qr.InvalidParameterError,
+            "one number of 1/s",
+        ),
+        (
+            "length_scale='a'",
+            lambda: qr.FrameTask(ee, length_scale="a"),
+            qr.InvalidParameterError,
+            "length_scale",
+        ),
+        (
+            "q_ref='abc'",
+            lambda: qr.PostureTask("abc"),
+            qr.InvalidConfigurationError,
+            "posture q_ref must be numeric",
+        ),
+        (
+            "cost=None",
+            lambda: qr.PostureTask(robot.q_rest, cost=None),
+            qr.InvalidParameterError,
+            "posture cost must be a real number",
+        ),
+        (
+            "set_target('abc')",
+            lambda: qr.FrameTask(ee).set_target("abc"),
+            qr.InvalidTargetError,
+            "4x4 matrix of real numbers",
+        ),
+        ("IK(None, ...)", lambda: qr.IK(None, [task()]), qr.InvalidParameterError, "robot must be a Robot"),
+        (
+            "IK(posture=ndarray)",
+            lambda: qr.IK(robot, [task()], posture=robot.q_rest),
+            qr.InvalidParameterError,
+            "posture must be a PostureTask",
+        ),
+        (
+            "SigmaFilter(1e300, 1e300)",
+            lambda: qr.SigmaFilter(1e300, 1e300),
+            qr.InvalidParameterError,
+            "threshold must be finite and >= 0 (at most 1e+06), got 1e+300",
+        ),
+        (
+            "Motion(t, q) shapes",
+            lambda: Motion(np.arange(3.0), np.zeros((4, 2))),
+            qr.InvalidParameterError,
+            "q has shape (4, 2); expected (3, any)",
+        ),
+        (
+            "Motion non-JSON meta",
+            lambda: Motion(np.arange(3.0), np.zeros((3, 0)), meta={"x": object()}).save("never.npz"),
+            qr.InvalidParameterError,
+            "cannot be written as JSON",
+        ),
+        (
+            "bottom row [5, 5, 5, 5]",
+            lambda: qr.FrameTask(ee).set_target(bottom),
+            qr.InvalidTargetError,
+            "bottom row is [5.0, 5.0, 5.0, 5.0], not [0, 0, 0, 1]",
+        ),
+        ("complex q", lambda: step(q=robot.q_rest + 1j), qr.InvalidConfigurationError, "complex values"),
+        (
+            "complex target",
+            lambda: qr.FrameTask(ee).set_target(target.homogeneous + 0j),
+            qr.InvalidTargetError,
+            "complex values",
+        ),
+        (
+            "target at 1e20 m",
+            lambda: qr.FrameTask(ee).set_target(far),
+            qr.InvalidTargetError,
+            "at 1e+20 m from the origin",
+        ),
+        (
+            "position_cost=1e100",
+            lambda: qr.FrameTask(ee, position_cost=1e100),
+            qr.InvalidParameterError,
+            "got 1e+100",
+        ),
+        (
+            "orientation cost 1e6 beside 1",
+            lambda: step(orientation_cost=1e6),
+            qr.InvalidParameterError,
+            "the task costs span a factor 1e+06",
+        ),
+        (
+            "q = 1e300",
+            lambda: step(q=np.full(robot.nq, 1e300)),
+            qr.InvalidConfigurationError,
+            "panda_joint1 = 1e+300",
+        ),
+        ("dt=True", lambda: step(dt=True), qr.InvalidParameterError, "dt (s) must be a real number"),
+        ("load_robot(None)", lambda: qr.load_robot(None), qr.InvalidParameterError, "NoneType None"),
+        ("load_robot(5)", lambda: qr.load_robot(5), qr.InvalidParameterError, "int 5"),
+    ]
+
+
+def test_the_issue_cases_name_the_bad_value(panda, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the non-JSON case must fail before writing anything
+    for name, fn, error, words in issue_cases(*panda):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(error) as info:
+                fn()
+        assert words in str(info.value), f"{name}: {info.value}"
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("dt", [np.int64(1), np.int32(1), np.float32(1.0), np.float16(1.0), 1])
+def test_every_real_number_type_is_a_time_step(panda, dt):
+    robot, target = panda
+    task = qr.FrameTask(robot.end_effector)
+    task.set_target(target)
+    ik = qr.IK(robot, [task])
+    np.testing.assert_array_equal(ik.step(robot.q_rest, dt).dq, ik.step(robot.q_rest, 1.0).dq)
