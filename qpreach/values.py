@@ -17,12 +17,14 @@ import numpy as np
 
 from .exceptions import InvalidParameterError, QPReachError
 
-__all__ = ["MAX_COST", "is_real", "real_array", "real_number"]
+__all__ = ["MAX_COST", "MIN_COST", "is_real", "real_array", "real_number"]
 
 #: Largest cost (weight) of a task row or of the posture term. Rows are metres times their cost and the QP's
 #: Hessian grows as its square: beyond 1e6 its conditioning against the posture cost passes 1e14 (daqp failed
 #: on a cost of 1e20, and a cost of 1.8e154 overflowed).
 MAX_COST = 1e6
+#: Smallest non-zero cost: 1/MAX_COST (a position cost of 1e-160 overflowed 1/σ² in the step).
+MIN_COST = 1.0 / MAX_COST
 
 
 def _shown(value: Any) -> str:

@@ -13,7 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InvalidParameterError
-from ..values import MAX_COST, real_array
+from ..values import MAX_COST, MIN_COST, real_array
 from .gain import check_rates
 
 __all__ = ["RowTask", "TaskRows", "check_costs"]
@@ -27,16 +27,17 @@ class TaskRows(NamedTuple):
 
 
 def check_costs(value: float | npt.ArrayLike, name: str) -> np.ndarray:
-    """``value`` as 3 costs (a scalar broadcast), each from 0 to :data:`~qpreach.values.MAX_COST`; else
+    """``value`` as 3 costs (a scalar broadcast), each 0 or from :data:`~qpreach.values.MIN_COST` to
+    :data:`~qpreach.values.MAX_COST`; else
     :class:`InvalidParameterError`."""
     try:
         cost = np.broadcast_to(real_array(value, name), (3,)).copy()
     except (InvalidParameterError, ValueError):
         cost = np.full(3, np.nan)  # not real numbers, or not 1 or 3 of them
-    if not np.all(np.isfinite(cost)) or np.any(cost < 0) or np.any(cost > MAX_COST):
+    if not np.all((cost == 0.0) | ((cost >= MIN_COST) & (cost <= MAX_COST))):  # NaN fails too
         raise InvalidParameterError(
-            f"{name} must be finite, from 0 to {MAX_COST:g} (scalar or 3 values; beyond it the step's Hessian loses the "
-            f"other rows to rounding), got {value!r}"
+            f"{name} must be finite, 0 or from {MIN_COST:g} to {MAX_COST:g} (scalar or 3 values; outside, the "
+            f"step's arithmetic loses the rows to rounding or overflows), got {value!r}"
         )
     return cost
 
