@@ -268,7 +268,9 @@ def _check_keys(data: dict[str, Any], schema: dict[str, tuple[str, ...]], where:
     for table, allowed in schema.items():
         values = data if not table else data.get(table, {})
         if not isinstance(values, dict):
-            raise TaskFileError(f"{where}: [{table}] must be a table, got {values!r}")
+            raise TaskFileError(
+                f"{where}: [{table}] must be a table, got {values!r} ({_toml_kind(type(values))})"
+            )
         for key in values:
             if key not in allowed:
                 place = f"[{table}]" if table else "the top level"

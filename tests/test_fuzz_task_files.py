@@ -91,20 +91,22 @@ def test_mutated_task_files(tmp_path, name, data):
     ("edit", "message"),
     [
         (
-            lambda t: t.replace("threshold = 0.40", 'threshold = "0.4"'),
+            lambda t: re.sub(r"(?m)^threshold = .*$", 'threshold = "0.4"', t),
             r"'threshold' must be a number, got '0.4' \(a string\)",
         ),
         (
-            lambda t: t.replace("threshold = 0.40", "threshold = true"),
+            lambda t: re.sub(r"(?m)^threshold = .*$", "threshold = true", t),
             r"'threshold' must be a number, got True \(true or false\)",
         ),
         (
-            lambda t: t.replace('metric = "inertia"', "metric = 1"),
+            lambda t: re.sub(r"(?m)^metric = .*$", "metric = 1", t),
             r"'metric' must be a string, got 1 \(an integer\)",
         ),
         (
-            lambda t: t.replace("[filter]", "filter = 5\n[filter_]"),
-            r"\[filter\] must be a table, got 5 \(an integer\)",
+            lambda t: t.replace('[step]\nmetric = "inertia"\nsolver = "daqp"', "").replace(
+                "[filter]", "step = 5\n[filter]"
+            ),
+            r"\[step\] must be a table, got 5 \(an integer\)",
         ),
         (
             lambda t: t.replace("[posture.joint_gain_per_s]", "[posture.joint_gain_per_s.x]"),

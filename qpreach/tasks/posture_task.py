@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..exceptions import InvalidConfigurationError, InvalidParameterError
-from ..values import MAX_COST, MIN_COST, real_array, real_number
+from ..values import MAX_COST, real_array, real_number
 from .gain import check_rates
 
 __all__ = ["DEFAULT_POSTURE_GAIN", "PostureTask"]
@@ -41,10 +41,9 @@ class PostureTask:
     ) -> None:
         self.gain = gain
         self.cost = real_number(cost, "posture cost", low=0.0, high=MAX_COST)
-        if self.cost < MIN_COST:
+        if self.cost == 0.0:
             raise InvalidParameterError(
-                f"posture cost must be from {MIN_COST:g} to {MAX_COST:g} (> 0: it keeps the QP strictly convex), "
-                f"got {cost!r}"
+                f"posture cost must be > 0 (it keeps the QP strictly convex) and at most {MAX_COST:g}, got {cost!r}"
             )
         self.q_ref = q_ref
 
