@@ -56,6 +56,8 @@ def inputs(tmp_path_factory) -> Path:
     c3d[20:24] = np.float32(np.nan).tobytes()
     (folder / "nan_rate.c3d").write_bytes(bytes(c3d))
     (folder / "folder.csv").mkdir()
+    (folder / "folder.npz").mkdir()
+    os.mkfifo(folder / "fifo.npz")
     (folder / "loop.csv").symlink_to(folder / "loop2.csv")
     (folder / "loop2.csv").symlink_to(folder / "loop.csv")
     (folder / "dangling.csv").symlink_to(folder / "gone.csv")
@@ -259,14 +261,15 @@ CASES = [
     ("bench-solver", ["bench", "--out", "{out}", "--solvers", "nope"], 2, ["unknown solver 'nope'", "daqp"]),
     # -- view (serving is a tripwire) -----------------------------------------------------------------------------
     ("view-missing", ["view", "{in}/absent.npz"], 2, ["absent.npz: motion file not found", "--keep-going"]),
-    ("view-folder", ["view", "{in}/folder.csv"], 2, ["folder.csv is a folder"]),
+    ("view-folder", ["view", "{in}/folder.npz"], 2, ["folder.npz is a folder"]),
     (
         "view-one-of-two",
         ["view", "{in}/m.npz", "{in}/zlib.npz"],
         2,
         ["1 of 2 file(s)", "zlib.npz", "corrupt"],
     ),
-    ("view-fifo", ["view", "{in}/fifo.csv"], 2, ["fifo.csv is a FIFO"]),
+    ("view-fifo", ["view", "{in}/fifo.npz"], 2, ["fifo.npz is a FIFO"]),
+    ("view-capture-fifo", ["view", "{in}/m.npz", "--capture", "{in}/fifo.csv"], 2, ["fifo.csv is a FIFO"]),
     # -- the other sub-commands' outputs --------------------------------------------------------------------------
     ("export-osim-folder", ["export-osim", "{out}/no/h.osim"], 2, ["no"]),
     ("robots-json", ["robots", "--json", "{out}/no/r.json", "{in}/absent.urdf"], 2, ["--json", "no"]),
