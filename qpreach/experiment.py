@@ -300,12 +300,15 @@ def _table(data: dict[str, Any], key: str, where: str, prefix: str = "") -> dict
 
 
 def _vector(value: Any, sizes: tuple[int, ...], what: str, where: str) -> np.ndarray:
-    """An array of ``sizes[k]`` real numbers, or :class:`TaskFileError` naming ``what``."""
+    """An array of ``sizes[k]`` real numbers (one number where ``sizes`` is ``(1,)``), or :class:`TaskFileError`
+    naming ``what``."""
+    if sizes == (1,) and isinstance(value, int | float):
+        value = [value]
     ok = isinstance(value, list) and len(value) in sizes
     ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) for v in value)
     if not ok:
         counts = " or ".join(str(n) for n in sizes)
-        raise TaskFileError(f"{where}: {what} needs an array of {counts} finite numbers, got {value!r}")
+        raise TaskFileError(f"{where}: {what} must be {counts} finite number(s) (an array), got {value!r}")
     return np.array(value, dtype=float)
 
 
@@ -477,13 +480,16 @@ def _obstacles(data: dict[str, Any], where: str) -> list[Obstacle]:
                 f"{where}: obstacle {name!r}: shape {shape!r} is not one of {', '.join(OBSTACLE_SHAPES)}"
             )
         sizes = [
-            _vector(spec, key, 3 if key == "size_m" else 1, where, name) for key in OBSTACLE_SHAPES[shape]
+            _vector(spec.get(key), (3 if key == "size_m" else 1,), f"obstacle {name!r}: {key!r}", where)
+            for key in OBSTACLE_SHAPES[shape]
         ]
         if any((size <= 0.0).any() for size in sizes):
             raise TaskFileError(f"{where}: obstacle {name!r}: sizes must be > 0 m, got {sizes}")
         geometry = _shape(shape, [float(x) for size in sizes for x in size])
-        position = _vector(spec, "position_m", 3, where, name)
-        rpy = np.radians(_vector(spec, "rpy_deg", 3, where, name, default=[0.0, 0.0, 0.0]))
+        position = _vector(spec.get("position_m"), (3,), f"obstacle {name!r}: 'position_m'", where)
+        rpy = np.radians(
+            _vector(spec.get("rpy_deg", [0.0, 0.0, 0.0]), (3,), f"obstacle {name!r}: 'rpy_deg'", where)
+        )
         try:
             frame = _get(spec, "frame", str, where, None)
             out.append(Obstacle(name, geometry, pin.SE3(pin.rpy.rpyToMatrix(rpy), position), frame))
@@ -499,21 +505,6 @@ def _shape(kind: str, sizes: list[float]) -> coal.CollisionGeometry:
     if kind == "sphere":
         return coal.Sphere(sizes[0])
     return (coal.Capsule if kind == "capsule" else coal.Cylinder)(sizes[0], sizes[1])
-
-
-def _vector(
-    spec: dict[str, Any], key: str, size: int, where: str, name: str, default: list[float] | None = None
-) -> np.ndarray:
-    value = spec.get(key, default)
-    try:
-        vector = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        vector = np.array([np.nan])
-    if value is None or vector.shape != (size,) or not np.all(np.isfinite(vector)):
-        raise TaskFileError(
-            f"{where}: obstacle {name!r}: {key!r} must be {size} finite number(s), got {value!r}"
-        )
-    return vector
 
 
 def _relative(data: dict[str, Any], where: str) -> Relative | None:
