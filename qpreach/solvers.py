@@ -20,8 +20,10 @@ from .qp import Box, Inequalities, Objective
 
 __all__ = [
     "DAQP_EXIT_FLAGS",
+    "LIMITS",
     "OPTIONS",
     "PREFERRED",
+    "TIME_LIMIT",
     "WARM_START",
     "check_solver",
     "default_solver",
@@ -36,16 +38,42 @@ PREFERRED = ("daqp", "proxqp", "quadprog", "piqp", "osqp")
 #: Options that make each backend solve to about 1e-9, so that all of them agree on the step.
 OPTIONS: dict[str, dict[str, Any]] = {
     "daqp": {"primal_tol": 1e-12},  # its default 1e-6 is absolute: a thousandth of a millimetre-sized step
-    "osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 20000},
-    "proxqp": {"eps_abs": 1e-14, "eps_rel": 0.0, "rho": 1e-10},  # small proximal term: no bias
+    # ADMM at 1e-9 stopped "solved inaccurate" or at its iteration limit on 93 of 3,000 random steps; at 1e-8
+    # with 100,000 iterations it solves all 93 (objective within 7.4e-8 of daqp's, at most 48 ms)
+    "osqp": {"eps_abs": 1e-8, "eps_rel": 1e-8, "polishing": True},
+    # small proximal term: no bias. At 1e-14 it runs out of iterations on 8 of 6,000 random steps (the IK's
+    # fallback solves those); 1e-12 solves them but leaves dq up to 5e-6 rad from the optimum (3e-8 at 1e-14)
+    "proxqp": {"eps_abs": 1e-14, "eps_rel": 0.0, "rho": 1e-10},
     "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
     "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
     "qpalm": {"eps_abs": 1e-10, "eps_rel": 1e-10},
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000},
-    "ecos": {"abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10},
+    # at 1e-10 ECOS ended with exit flag 10 ("close to optimal", which qpsolvers counts as no solution) on 8 of
+    # 3,000 random steps; at 1e-8 it solves them (objective within 5.6e-8 of daqp's)
+    "ecos": {"abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8},
     "cvxopt": {"abstol": 1e-12, "reltol": 1e-12, "feastol": 1e-12},
     "highs": {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10},
 }
+
+#: Seconds any backend that takes a time limit may spend on one step's QP (a step normally takes < 10 ms).
+TIME_LIMIT = 1.0
+#: What stops each backend, so that no step can run forever: HiGHS cycled without end on a 23-variable step of
+#: human23 (condition number 3.7e6) under its default QP iteration limit of 2³¹ − 1. Iteration limits are the
+#: backends' defaults where those are finite; a backend stopped by one fails with a SolverFailure that names it.
+#: quadprog takes none: the Goldfarb–Idnani dual method adds or drops one constraint per iteration and ends.
+LIMITS: dict[str, dict[str, Any]] = {
+    "daqp": {"iter_limit": 1000},
+    "osqp": {"max_iter": 100000, "time_limit": TIME_LIMIT},
+    "proxqp": {"max_iter": 10000},
+    "piqp": {"max_iter": 250},
+    "clarabel": {"max_iter": 200, "time_limit": TIME_LIMIT},
+    "qpalm": {"max_iter": 10000, "time_limit": TIME_LIMIT},
+    "scs": {"max_iters": 100000, "time_limit_secs": TIME_LIMIT},
+    "ecos": {"max_iters": 100},
+    "cvxopt": {"maxiters": 100},
+    "highs": {"qp_iteration_limit": 10000, "time_limit": TIME_LIMIT},
+}
+OPTIONS = {name: {**OPTIONS.get(name, {}), **LIMITS.get(name, {})} for name in (*OPTIONS, *LIMITS)}
 
 _DENSE = frozenset(qpsolvers.dense_solvers)
 #: Active-set backends that solve the KKT system exactly: their accuracy does not depend on the scale of x.
@@ -133,7 +161,7 @@ def solve_qp(
     except Exception as exc:  # backends raise their own types; report them uniformly
         raise SolverFailure(solver, f"{type(exc).__name__}: {exc}") from exc
     if not solution.found or solution.x is None or not np.isfinite(solution.x.sum()):
-        raise SolverFailure(solver, _status(solution))
+        raise SolverFailure(solver, f"{_status(solution)}{_limits(solver, kwargs)}")
     x = scale * solution.x  # a new array: some backends return read-only ones
     # solvers meet bounds to their tolerance only; the bounds are hard
     return np.minimum(np.maximum(x, lower, out=x), upper, out=x)
@@ -181,7 +209,8 @@ def solve_daqp(
     except Exception as exc:  # report the backend's own error types uniformly
         raise SolverFailure("daqp", f"{type(exc).__name__}: {exc}") from exc
     if flag <= 0 or not math.isfinite(fval):
-        raise SolverFailure("daqp", f"exit flag {flag} ({DAQP_EXIT_FLAGS.get(flag, 'no solution')})")
+        reason = DAQP_EXIT_FLAGS.get(flag, "no solution")
+        raise SolverFailure("daqp", f"exit flag {flag} ({reason}){_limits('daqp', settings)}")
     # bounds are met to DAQP's tolerance only; they are hard
     return np.minimum(np.maximum(x, lower, out=x), upper, out=x), info["lam"]
 
@@ -189,6 +218,16 @@ def solve_daqp(
 #: DAQP's inputs that do not change (no rows; every constraint a plain inequality), by problem size
 _NO_ROWS: dict[int, np.ndarray] = {}
 _SENSE: dict[int, np.ndarray] = {}
+
+
+def _limits(solver: str, options: dict[str, Any]) -> str:
+    """``"; limits: max_iter 20000, time_limit 1 s"``: the limits the backend ran under (see :data:`LIMITS`)."""
+    shown = [
+        f"{key} {options[key]:g}{' s' if 'time' in key else ''}"
+        for key in LIMITS.get(solver, {})
+        if key in options
+    ]
+    return f"; limits: {', '.join(shown)}" if shown else ""
 
 
 def _status(solution: qpsolvers.Solution) -> str:
