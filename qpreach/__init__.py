@@ -27,7 +27,7 @@ from .exceptions import (
     ViewerError,
 )
 from .filter import SigmaFilter
-from .ik import IK, Step
+from .ik import IK, SolverFallbackWarning, Step
 from .motion import Motion, Movement
 from .obstacles import Obstacle
 from .reference import PoseReference, via_point_references
@@ -65,6 +65,7 @@ __all__ = [
     "RobotLoadError",
     "SigmaFilter",
     "SolverFailure",
+    "SolverFallbackWarning",
     "Step",
     "TaskFileError",
     "UnknownFrameError",

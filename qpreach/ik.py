@@ -34,6 +34,7 @@ them, the objective (:class:`~qpreach.qp.Objective`) and the solve.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -57,6 +58,7 @@ __all__ = [
     "IK",
     "METRICS",
     "POSTURE_SHARE_WITH_ROWS",
+    "SolverFallbackWarning",
     "Step",
     "StepQP",
 ]
@@ -79,6 +81,10 @@ _F64 = np.dtype(np.float64)
 _MAX_SQUARED = MAX_COORDINATE**2
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.Convention.WORLD
+
+
+class SolverFallbackWarning(UserWarning):
+    """The IK's backend failed on a step's QP and the fallback backend solved it (see ``IK(fallback=...)``)."""
 
 
 class Step(NamedTuple):
@@ -106,6 +112,8 @@ class Step(NamedTuple):
             their detection distance; ``inf`` when none is (no constraint, or every pair provably farther).
         contacts: those pairs, one :class:`~qpreach.constraints.Contact` each (names, distance, witness points,
             normal, ``active`` when its row binds at the solution).
+        fallback: ``""``, or why the IK's backend failed on this step's QP, which ``solver`` (the IK's fallback)
+            then solved.
     """
 
     dq: np.ndarray
@@ -121,6 +129,7 @@ class Step(NamedTuple):
     task_error: np.ndarray
     distance: float = math.inf
     contacts: tuple[Contact, ...] = ()
+    fallback: str = ""
 
     @property
     def active_pairs(self) -> tuple[tuple[str, str], ...]:
@@ -240,6 +249,10 @@ class IK:
         solver_options: extra keyword arguments for the backend.
         constraints: hard constraints beyond the joint limits, e.g. :class:`~qpreach.CollisionAvoidance`: rows
             ``A dq ≤ b`` of the QP, built for this ``robot``.
+        fallback: backend that solves a step's QP when ``solver`` fails on it (a SolverFailure: its status, or
+            its iteration or time limit): daqp by default, exact and always installed. The step then says so
+            (``Step.solver`` is the fallback, ``Step.fallback`` why) and a :class:`SolverFallbackWarning` is issued
+            once per IK. ``None``: the SolverFailure is raised.
     """
 
     def __init__(
@@ -253,6 +266,7 @@ class IK:
         shortcut: bool = True,
         solver_options: dict[str, Any] | None = None,
         constraints: Sequence[Constraint] = (),
+        fallback: str | None = "daqp",
     ) -> None:
         tasks = _check_arguments(robot, tasks, metric, solver, shortcut, solver_options)
         self.constraints = list(constraints)
@@ -279,6 +293,11 @@ class IK:
         self.solver = check_solver(solver)
         self.shortcut = bool(shortcut)
         self.solver_options = dict(solver_options or {})
+        if fallback is not None and not isinstance(fallback, str):
+            raise InvalidParameterError(f"fallback must be a backend name or None, got {fallback!r}")
+        self.fallback = None if fallback is None or fallback == self.solver else check_solver(fallback)
+        self._fell_back: str | None = None  # why the last step's QP went to the fallback
+        self._warned = False
         self.limits = JointLimits(robot.model, robot.velocity_limit)
         self.dim = sum(task.dim for task in tasks)
         self._J = np.zeros((self.dim, robot.nv))
@@ -332,6 +351,7 @@ class IK:
         """One control step of ``dt`` seconds from configuration ``q`` toward the tasks' targets."""
         # The hot path of every application: each numpy call costs ~0.3-1 µs here, so the stages avoid
         # temporaries and reductions they do not need (see ``qpreach bench``).
+        self._fell_back = None
         q, J, c_p, M, scale, spec, dq, lower, upper, found = self._stages(q, dt)
         rows = None if found is None else Inequalities(found.A, found.b)
         separating = found is not None and bool(found.separating.any())
@@ -353,7 +373,8 @@ class IK:
             outside, status = self.limits.clip_outside(lower, upper, dt), "recovering"
         objective = self._objective(dq, self._qp_posture_cost(c_p, found), M, scale, J, spec)
         dq, active, rows = self._solve_rows(objective, Box(lower, upper), rows, dq, dt, found)
-        return self._result(q, dq, dt, spec, active, outside, self.solver, status, found, rows)
+        solver = self.solver if self._fell_back is None else self.fallback
+        return self._result(q, dq, dt, spec, active, outside, solver, status, found, rows)
 
     def qp(self, q: np.ndarray, dt: float) -> StepQP:
         """The QP a step of ``dt`` from ``q`` would solve, without solving it (and without touching the warm
@@ -516,26 +537,91 @@ class IK:
     def _solve(
         self, objective: Objective, box: Box, rows: Inequalities | None, x0: np.ndarray, dt: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The QP's solution and which joints sit on a bound (for daqp: a nonzero multiplier). daqp is called
+        """The QP's solution and which joints sit on a bound.
+
+        Joints whose bounds coincide (a joint outside its range by more than ``v_max dt`` must move back at
+        ``v_max``: :meth:`JointLimits.clip_outside`) are not left to the backend: their ``dq`` is known, and the
+        QP over the other joints is ``H_ff x_f + (g_f + H_fx x_x)`` with ``A_f x_f ≤ b − A_x x_x`` (the same
+        optimum). Backends treat equal bounds as two active constraints on one variable, which quadprog
+        rejected (every joint outside its range: no step at all) and piqp called primal infeasible after tens of
+        recovering steps."""
+        fixed = box.lower >= box.upper
+        if not fixed.any():
+            dq, active = self._backend(objective, box, rows, x0, dt, self._last_dq)
+        elif fixed.all():
+            dq, active = box.lower.copy(), fixed
+            if rows is not None and not rows.contains(dq):
+                raise SolverFailure(
+                    self.solver, "infeasible: every joint's step is fixed and a row excludes it"
+                )
+        else:
+            free = ~fixed
+            dq = box.lower.copy()
+            H, g = objective
+            coupling = H[np.ix_(free, fixed)] @ dq[fixed]
+            reduced = Objective(H[np.ix_(free, free)], g[free] + coupling)
+            if rows is not None:
+                rows = Inequalities(rows.A[:, free], rows.b - rows.A[:, fixed] @ dq[fixed])
+            last = None if self._last_dq is None else self._last_dq[free]
+            dq[free], active_free = self._backend(
+                reduced, Box(box.lower[free], box.upper[free]), rows, x0[free], dt, last
+            )
+            active = fixed.copy()
+            active[free] = active_free
+        self._last_dq = dq
+        return dq, active
+
+    def _backend(
+        self,
+        objective: Objective,
+        box: Box,
+        rows: Inequalities | None,
+        x0: np.ndarray,
+        dt: float,
+        initvals: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The backend's solution and the bounds it holds (for daqp: a nonzero multiplier). daqp is called
         directly, from scratch (a working set carried over from the last step cost more than it saved: DESIGN.md);
-        the other backends through qpsolvers, the warm-starting ones from the last step's solution."""
-        if self.solver == "daqp":
-            dq, lam = solve_daqp(objective, box, rows, self.solver_options)
-            self._last_dq = dq
+        the other backends through qpsolvers, the warm-starting ones from ``initvals``."""
+        try:
+            return self._call(self.solver, self.solver_options, objective, box, rows, x0, dt, initvals)
+        except SolverFailure as exc:
+            if self.fallback is None:
+                raise
+            try:
+                solution = self._call(self.fallback, {}, objective, box, rows, x0, dt, None)
+            except SolverFailure as also:  # the QP itself has no solution (e.g. rows that cannot be met)
+                raise exc from also
+            failure = str(exc)
+        self._fell_back = failure
+        if not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"{failure}; {self.fallback} solved that step (Step.solver and Step.fallback say so; "
+                "fallback=None raises instead). Shown once per IK.",
+                SolverFallbackWarning,
+                stacklevel=5,  # IK.step's caller
+            )
+        return solution
+
+    def _call(
+        self,
+        solver: str,
+        options: dict[str, Any],
+        objective: Objective,
+        box: Box,
+        rows: Inequalities | None,
+        x0: np.ndarray,
+        dt: float,
+        initvals: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if solver == "daqp":
+            dq, lam = solve_daqp(objective, box, rows, options)
             return dq, lam[: dq.size] != 0.0
         # iterative backends solve for dq / magnitude: the solution is at most the unconstrained step and at most
         # the widest bound
         magnitude = min(np.abs(x0).max(), self.limits.velocity_max * dt)
-        dq = solve_qp(
-            objective,
-            box,
-            self.solver,
-            rows=rows,
-            initvals=self._last_dq,
-            options=self.solver_options,
-            scale=magnitude,
-        )
-        self._last_dq = dq
+        dq = solve_qp(objective, box, solver, rows=rows, initvals=initvals, options=options, scale=magnitude)
         tol = 1e-9 * (box.upper - box.lower) + 1e-15
         return dq, (dq - box.lower <= tol) | (box.upper - dq <= tol)
 
@@ -556,6 +642,7 @@ class IK:
         if found is not None and found.separating.any():
             attempts += [Inequalities(found.A, np.maximum(found.b, 0.0)), None]
         for k, attempt in enumerate(attempts):
+            self._fell_back = None
             try:
                 dq, active = self._solve(objective, box, attempt, x0, dt)
             except SolverFailure:
@@ -605,6 +692,7 @@ class IK:
             task_error=self._task_error.copy(),
             distance=distance,
             contacts=contacts,
+            fallback=self._fell_back or "",
         )
 
     # -- helpers --------------------------------------------------------------------------------------------

@@ -104,12 +104,13 @@ def test_solver_failure_names_the_solver_and_its_status(panda):
     task = qr.FrameTask(robot.end_effector)
     pose = frame_pose(robot, robot.q_rest, robot.end_effector)
     task.set_target(pin.SE3(pose.rotation, pose.translation + np.array([0.3, 0.0, 0.0])))
-    ik = qr.IK(robot, task, solver="osqp", shortcut=False, solver_options={"max_iter": 1})
+    ik = qr.IK(robot, task, solver="osqp", shortcut=False, solver_options={"max_iter": 1}, fallback=None)
     with pytest.raises(qr.SolverFailure, match="'osqp' failed: status maximum iterations reached") as info:
         ik.step(robot.q_rest, 0.01)
     assert info.value.solver == "osqp"
+    assert "limits: max_iter 1, time_limit 1 s" in str(info.value)  # the limit it ran out of is named
     if "ecos" in qpsolvers.available_solvers:  # ECOS reports its exit flag and what it means
-        ik = qr.IK(robot, task, solver="ecos", shortcut=False, solver_options={"max_iters": 1})
+        ik = qr.IK(robot, task, solver="ecos", shortcut=False, solver_options={"max_iters": 1}, fallback=None)
         with pytest.raises(
             qr.SolverFailure, match=r"'ecos' failed: status -1 \(Maximum number of iterations"
         ):

@@ -133,6 +133,7 @@ class Problem:
             metric=self.metric,
             solver=solver,
             shortcut=shortcut,
+            fallback=None,  # the backend itself
         )
         try:
             return ik.step(self.q, self.dt)
