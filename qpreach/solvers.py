@@ -48,9 +48,10 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
     "qpalm": {"eps_abs": 1e-10, "eps_rel": 1e-10},
     "scs": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 100000},
-    # at 1e-10 ECOS ended with exit flag 10 ("close to optimal", which qpsolvers counts as no solution) on 8 of
-    # 3,000 random steps; at 1e-8 it solves them (objective within 5.6e-8 of daqp's)
-    "ecos": {"abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8},
+    # ECOS ends with exit flag 10 ("close to optimal", which qpsolvers counts as no solution) on 7 of 3,000 random
+    # steps at 1e-10, 1 at 1e-9 (the IK's fallback solves it), none at 1e-8; its objective on the README's 360
+    # step problems is then within 1.1e-7, 1.5e-6 and 4.8e-5 of the optimum: 1e-9 fails in recovery no more
+    "ecos": {"abstol": 1e-9, "reltol": 1e-9, "feastol": 1e-9},
     "cvxopt": {"abstol": 1e-12, "reltol": 1e-12, "feastol": 1e-12},
     "highs": {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10},
 }

@@ -90,7 +90,9 @@ def test_a_failing_backend_falls_back_and_says_so(robots):
     with pytest.warns(qr.SolverFallbackWarning, match="osqp' failed: status maximum iterations reached"):
         step = ik.step(robot.q_rest, 0.01)
     assert step.solver == "daqp" and "maximum iterations reached" in step.fallback
-    np.testing.assert_allclose(step.dq, reference.dq, rtol=1e-12, atol=1e-15)  # the fallback solves the same QP
+    np.testing.assert_allclose(
+        step.dq, reference.dq, rtol=1e-12, atol=1e-15
+    )  # the fallback solves the same QP
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # once per IK
         again = ik.step(robot.q_rest, 0.01)
@@ -115,7 +117,9 @@ def test_every_backend_brings_joints_back_into_their_range(robots, solver):
         task = qr.FrameTask(robot.end_effector, length_scale=0.15)
         task.set_target(pose)
         fallback = "daqp" if solver == "highs" else None
-        ik = qr.IK(robot, task, posture=qr.PostureTask(robot.q_rest, gain=2.0), solver=solver, fallback=fallback)
+        ik = qr.IK(
+            robot, task, posture=qr.PostureTask(robot.q_rest, gain=2.0), solver=solver, fallback=fallback
+        )
         for q in (hi + 0.5, lo - 0.5):
             distance = np.maximum(lo - q, q - hi)
             for _ in range(400):
@@ -164,10 +168,10 @@ def test_realistic_reaches_with_every_backend(robots, solver):
 
 #: steps per backend in the default run (QPREACH_FUZZ=long: LONG_FACTOR times more)
 RANDOM_STEPS = 150
-#: largest share of random steps a backend may leave to the fallback, measured on 6,000 steps (seeds 2 and 3,
-#: scratch campaign of issue 13): HiGHS 51 of 3,000 (its QP solver cycles), proxqp 8 of 6,000 (iteration limit at
-#: 1e-14), every other backend none
-FALLBACK_SHARE = {"highs": 0.05, "proxqp": 0.01}
+#: largest share of random steps a backend may leave to the fallback, measured on 3,000 steps (seed 2, scratch
+#: campaign of issue 13): HiGHS 51 (its QP solver cycles or stops), proxqp 3 (iteration limit at 1e-14), ECOS 1
+#: (exit flag 10, "close to optimal"), every other backend none
+FALLBACK_SHARE = {"highs": 0.05, "proxqp": 0.01, "ecos": 0.01}
 
 
 def random_step(robots: dict[str, qr.Robot], rng: np.random.Generator) -> tuple[qr.Robot, np.ndarray, dict]:
