@@ -170,8 +170,9 @@ def test_realistic_reaches_with_every_backend(robots, solver):
 RANDOM_STEPS = 150
 #: largest share of random steps a backend may leave to the fallback, measured on 3,000 steps (seed 2, scratch
 #: campaign of issue 13): HiGHS 51 (its QP solver cycles or stops), proxqp 3 (iteration limit at 1e-14), ECOS 1
-#: (exit flag 10, "close to optimal"), every other backend none
-FALLBACK_SHARE = {"highs": 0.05, "proxqp": 0.01, "ecos": 0.01}
+#: (exit flag 10, "close to optimal"), every other backend none; and on the long run's 7,500 (seed 13): clarabel
+#: 1 ("AlmostSolved"), OSQP 1
+FALLBACK_SHARE = {"highs": 0.05, "proxqp": 0.01, "ecos": 0.01, "clarabel": 0.001, "osqp": 0.001}
 
 
 def random_step(robots: dict[str, qr.Robot], rng: np.random.Generator) -> tuple[qr.Robot, np.ndarray, dict]:
