@@ -160,6 +160,8 @@ class _BoundTask(NamedTuple):
 
 #: Longest control step (s): the velocity bounds ``v_max·dt`` must stay far from overflowing (dt = 7e307 did).
 MAX_DT = 1e3
+#: Shortest control step (s): the step's velocity is ``dq / dt``, which a subnormal dt (5e-324) made ``0 · inf``.
+MIN_DT = 1e-9
 #: Largest ratio between the costs of two rows of one IK: the spectrum treats singular values below
 #: ``KERNEL_RTOL = 1e-6`` of the largest as zero, and a cost ratio of 1e6 made the cheaper rows vanish from the
 #: step (a position task beside an orientation cost of 1e6 did not move); 1e4 leaves 1e2 for the Jacobian's own
@@ -401,8 +403,10 @@ class IK:
             q = self.robot.check_configuration(q)  # converts, or says what is wrong
         if type(dt) is not float:  # every real number type is a time step (np.int64, np.float32, ...)
             dt = real_number(dt, "dt (s)")
-        if not 0.0 < dt <= MAX_DT:  # NaN fails too
-            raise InvalidParameterError(f"dt must be a number of seconds in (0, {MAX_DT:g}], got {dt!r}")
+        if not MIN_DT <= dt <= MAX_DT:  # NaN fails too
+            raise InvalidParameterError(
+                f"dt must be a number of seconds from {MIN_DT:g} to {MAX_DT:g}, got {dt!r}"
+            )
         J, e = self._task_rows(q, dt)
         z, c_p = self._posture_term(q, dt)
         M, scale, WiJt = self._metric(q, J)

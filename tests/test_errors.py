@@ -69,7 +69,9 @@ def test_inf_in_one_joint_is_named(panda):
         ik_for(panda).step(q, 0.01)
 
 
-@pytest.mark.parametrize("dt", [0.0, -0.01, np.nan, np.inf])
+@pytest.mark.parametrize(
+    "dt", [0.0, -0.01, np.nan, np.inf, 5e-324, 1e-10, 1e4]
+)  # 5e-324: dq / dt was inf (long fuzz run)
 def test_bad_dt(panda, dt):
     with pytest.raises(qr.InvalidParameterError, match="dt must be"):
         ik_for(panda).step(panda.q_rest, dt)
