@@ -706,7 +706,9 @@ def _plot_trajectory(path: Path, result: dict[str, Any], exp3: Exp3, solver: str
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3)
     for name in LIBRARIES:
         if np.isfinite(paths[name]).any():
-            top.plot(paths[name][:, 0], paths[name][:, 1], lw=0.8, label=name)
+            # qpreach-qp takes the same steps as qpreach: dashed, so that the line under it stays visible
+            style = "--" if name == "qpreach-qp" else "-"
+            top.plot(paths[name][:, 0], paths[name][:, 1], style, lw=0.8, label=name)
     top.plot(targets[:, 0], targets[:, 1], "k:", lw=0.8, label="target")
     top.set_aspect("equal")
     top.set_xlabel("x forward (m)")
