@@ -320,9 +320,9 @@ def test_the_page_draws_obstacles_near_pairs_paper_movements_and_hand_overs(cour
             page.get_by_text("Paper's movements", exact=True).click()
             page.wait_for_function(hidden, arg=red)
             wait_for_pose(page, list(viewer.robots[0].nodes.values()))  # a frame drawn since
-            assert (
-                with_red > 50 and red_pixels(page) < 0.5 * with_red
-            )  # the red paths are gone from the picture
+            # the red paths are gone from the picture (polled: software WebGL may show one more frame of them)
+            assert with_red > 50
+            assert wait_until(lambda: red_pixels(page) < 0.5 * with_red, timeout=10.0)
             page.get_by_text("Obstacles", exact=True).click()
             page.wait_for_function(hidden, arg=solids)
             assert not any(h.visible for h in views.handles.values())
