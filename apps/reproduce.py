@@ -63,6 +63,8 @@ RELEASE_VARIANTS = {
 }
 #: the README section this command rewrites (``--readme``), see :mod:`qpreach.readme`
 README_SECTION = "results"
+#: the README section ``--sweep --readme`` rewrites: apart, so that a run without ``--sweep`` keeps the last sweep's
+SWEEP_SECTION = "sweep"
 #: control rates (Hz) --rate accepts
 RATE_RANGE = (10.0, 10_000.0)
 
@@ -118,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
         from qpreach.readme import check_section
 
         check_section(args.readme, README_SECTION, "reproduce")
+        if args.sweep:
+            check_section(args.readme, SWEEP_SECTION, "reproduce --sweep")
     if not args.no_viewer:
         from qpreach.viewer import check_address
 
@@ -134,12 +138,16 @@ def run(args: argparse.Namespace) -> int:
     print(format_checks(report))
     json_path = args.json or out / "results.json"
     atomic_write_text(json_path, json.dumps(report, indent=2) + "\n", QPReachError)
-    markdown = results_markdown(report, out, Path.cwd() if args.readme is None else args.readme.parent)
-    atomic_write_text(out / "results.md", markdown, QPReachError)
+    prefix = Path.cwd() if args.readme is None else args.readme.parent
+    markdown = results_markdown(report, out, prefix)
+    sweep = sweep_markdown(report, out, prefix) if args.sweep else ""
+    atomic_write_text(out / "results.md", markdown + (f"\n{sweep}" if sweep else ""), QPReachError)
     if args.readme is not None:
         from qpreach.readme import rewrite_section
 
         rewrite_section(args.readme, README_SECTION, "reproduce", markdown)
+        if sweep:
+            rewrite_section(args.readme, SWEEP_SECTION, "reproduce --sweep", sweep)
     print(f"results in {out}/ (JSON: {json_path}) in {report['elapsed_s']:.1f} s", file=sys.stderr)
     if not args.no_viewer:
         from qpreach.viewer import serve
@@ -505,12 +513,28 @@ def write_figures(
     return {name: str(out / name) for name in figures}
 
 
+def _figure_prefix(out: Path, relative_to: Path) -> Path:
+    """The folder of the figures as the Markdown beside ``relative_to`` links to it."""
+    try:
+        return out.resolve().relative_to(relative_to.resolve())
+    except ValueError:
+        return out.resolve()
+
+
+def sweep_markdown(report: dict[str, Any], out: Path, relative_to: Path) -> str:
+    """The sweep section (``--sweep``): the tuning map and experiment 3's placement maps, with their summaries."""
+    prefix = _figure_prefix(out, relative_to)
+    sweep = report["sweep"]
+    lines = [sweep["summary"], "", f"![sweep]({prefix / sweep['figure']})"]
+    if "placement" in sweep:
+        lines += ["", sweep["placement"]["summary"], ""]
+        lines += [f"![{name[:-4]}]({prefix / name})" for name in sweep["placement"]["figures"]]
+    return "\n".join(lines) + "\n"
+
+
 def results_markdown(report: dict[str, Any], out: Path, relative_to: Path) -> str:
     """The Results section: the tuning, the table, the checks and the figures."""
-    try:
-        prefix = out.resolve().relative_to(relative_to.resolve())
-    except ValueError:
-        prefix = out.resolve()
+    prefix = _figure_prefix(out, relative_to)
     t = report["tuning"]
     lines = [
         f"One tuning for every experiment (`tasks/tuning.toml`): threshold ε = {t['threshold']:g}, "
@@ -545,10 +569,4 @@ def results_markdown(report: dict[str, Any], out: Path, relative_to: Path) -> st
     lines += [""]
     for name in report["figures"]:
         lines.append(f"![{name[:-4]}]({prefix / name})")
-    if "sweep" in report:
-        sweep = report["sweep"]
-        lines += ["", sweep["summary"], "", f"![sweep]({prefix / sweep['figure']})"]
-        if "placement" in sweep:
-            lines += ["", sweep["placement"]["summary"], ""]
-            lines += [f"![{name[:-4]}]({prefix / name})" for name in sweep["placement"]["figures"]]
     return "\n".join(lines) + "\n"

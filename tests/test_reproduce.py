@@ -19,6 +19,7 @@ from qpreach.cli import main
 from qpreach.readme import markers
 
 README_START, README_END = markers("results", "reproduce")
+SWEEP_START, SWEEP_END = markers("sweep", "reproduce --sweep")
 #: the shipped tuning file, read here with tomllib, not through qpreach.experiment
 TUNING_FILE = Path(__file__).resolve().parents[1] / "tasks" / "tuning.toml"
 #: issue 11's limits, written out here (the reproduction's own are in apps/reproduce.py)
@@ -39,7 +40,9 @@ CRITERIA = {
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
     readme = out / "README.md"
-    readme.write_text(f"# title\n\n## Results\n{README_START}\nold text\n{README_END}\n\n## After\n")
+    readme.write_text(
+        f"# title\n\n## Results\n{README_START}\nold text\n{README_END}\n{SWEEP_START}\nlast sweep\n{SWEEP_END}\n\n## After\n"
+    )
     # the full-rate run of the main job (about 2 s); tests/test_experiments.py covers the coarse rate
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
@@ -79,10 +82,23 @@ def test_json_has_the_documented_schema(run):
 def test_readme_section_is_rewritten_in_place(run):
     _, _, readme, _ = run
     text = readme.read_text()
-    assert text.startswith("# title\n\n## Results\n") and text.endswith(f"{README_END}\n\n## After\n")
+    assert text.startswith("# title\n\n## Results\n")
+    # a run without --sweep keeps the last sweep's section as it was
+    assert text.endswith(f"{README_END}\n{SWEEP_START}\nlast sweep\n{SWEEP_END}\n\n## After\n")
     assert (
         "old text" not in text and "| test2 | front |" in text and "![paths_test2](paths_test2.png)" in text
     )
+
+
+def test_sweep_needs_its_readme_section_before_any_work(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{README_START}\n{README_END}\n")  # no sweep markers
+    code = main(
+        ["reproduce", "--no-viewer", "--sweep", "--out", str(tmp_path / "out"), "--readme", str(readme)]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "sweep:start" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out" / "results.json").exists()
 
 
 def test_table_is_printed(run):
