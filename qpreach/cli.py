@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .exceptions import QPReachError
+from .exceptions import QPReachError, one_line
 
 #: sub-command -> (module in qpreach.apps, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -69,10 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except QPReachError as exc:
-        message = " ".join(
-            str(exc).split()
-        )  # one line, whatever the message quotes (a path, a library's text)
-        print(f"qpreach {args.command}: error: {message}", file=sys.stderr)
+        print(f"qpreach {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"qpreach {args.command}: interrupted", file=sys.stderr)

@@ -18,6 +18,12 @@ def format_choices(choices: Iterable[str], limit: int = 60) -> str:
     return shown
 
 
+def one_line(message: str) -> str:
+    """``message`` with its line breaks and runs of spaces collapsed: a message that quotes a path or a library's
+    text (Pinocchio's errors span lines) stays one line on the command line and in the viewer's page."""
+    return " ".join(message.split())
+
+
 class QPReachError(Exception):
     """Base class of every error qpreach raises on bad input or failed computation."""
 

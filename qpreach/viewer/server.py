@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..exceptions import QPReachError, ViewerError
+from ..exceptions import QPReachError, ViewerError, one_line
 from .boxes import RotationBoxes
 from .camera import PRESETS, CameraPose, Framing, apply_pose, follow, frame_box, preset_direction
 from .captured import CaptureOptions, load_capture_track
@@ -47,7 +47,7 @@ from .scene import (
 )
 from .sequence import SequencePath
 from .timeline import SharedTimeline, TimelineControls
-from .tracks import Source, Track, load_tracks, number_repeated_names, one_line
+from .tracks import Source, Track, load_tracks, number_repeated_names
 
 if TYPE_CHECKING:
     import viser

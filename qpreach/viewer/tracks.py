@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import MotionFileError, QPReachError, UnknownFrameError
+from ..exceptions import MotionFileError, QPReachError, UnknownFrameError, one_line
 from ..experiment import movement_result
 from ..metrics import MIN_CHORD, movement_metrics, speed_profile
 from ..motion import Motion
@@ -202,11 +202,6 @@ def _load_motion(path: Path) -> Motion:
             f"shows captured markers beside them with --capture {path}"
         )
     return Motion.load(path)
-
-
-def one_line(message: str) -> str:
-    """``message`` with its line breaks and runs of spaces collapsed (Pinocchio's errors span lines)."""
-    return " ".join(message.split())
 
 
 def _motion_name(motion: Motion, k: int) -> str:
