@@ -45,10 +45,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from qpreach.experiment import load_experiment
+    from qpreach.experiment import load_experiment, read_obstacles
     from qpreach.robot import load_robot
     from qpreach.viewer.recording import check_folder
-    from qpreach.viewer.session import ReachSession, read_obstacles
+    from qpreach.viewer.session import ReachSession
 
     check_folder(args.save_dir)  # before anything is built: Save must be able to write there
     robot, obstacles, start = args.robot or "human23", [], None

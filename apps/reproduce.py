@@ -240,7 +240,7 @@ def clearance(result: ExperimentResult) -> float | None:
     from qpreach.experiment import collision_constraints
 
     motion = result.motion
-    constraints = collision_constraints(result.experiment, result.tuning, motion.load_robot())
+    constraints = collision_constraints(result.experiment.obstacles, result.tuning, motion.load_robot())
     if not constraints:
         return None
     return float(min(c.distances(q).min() for c in constraints for q in motion.q))

@@ -15,6 +15,7 @@ import fnmatch
 import itertools
 import os
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -57,9 +58,11 @@ __all__ = [
     "Tuning",
     "available_experiments",
     "build_reaches",
+    "collision_constraints",
     "load_experiment",
     "load_tuning",
     "movement_result",
+    "read_obstacles",
     "run_experiment",
     "task_file",
 ]
@@ -498,6 +501,21 @@ def _obstacles(data: dict[str, Any], where: str) -> list[Obstacle]:
     return out
 
 
+def read_obstacles(path: str | os.PathLike[str]) -> list[Obstacle]:
+    """The ``[[obstacle]]`` tables of the TOML file ``path`` (a task file, or a file of those tables alone), read
+    as :func:`load_experiment` reads a task file's.
+
+    Raises:
+        TaskFileError: the file cannot be read, has no ``[[obstacle]]`` table, or one is malformed.
+    """
+    where = os.fspath(path)
+    data = _read_toml(Path(where))
+    if "obstacle" not in data:
+        found = ", ".join(data) or "nothing"
+        raise TaskFileError(f"{where}: no [[obstacle]] table (the file holds: {found})")
+    return _obstacles(data, where)
+
+
 def _shape(kind: str, sizes: list[float]) -> coal.CollisionGeometry:
     """The coal geometry of a task file's obstacle (sizes in the order of :data:`OBSTACLE_SHAPES`)."""
     if kind == "box":
@@ -618,7 +636,7 @@ def run_experiment(
         filter=tuning.filter if exp.filter is None else exp.filter,
         metric=tuning.metric,
         solver=tuning.solver,
-        constraints=collision_constraints(exp, tuning, robot),
+        constraints=collision_constraints(exp.obstacles, tuning, robot),
     )
     start = frame_pose(robot, q0, exp.frame)
     motion = track(
@@ -647,16 +665,18 @@ def run_experiment(
     return ExperimentResult(exp, tuning, motion, results)
 
 
-def collision_constraints(exp: Experiment, tuning: Tuning, robot: Robot) -> list[CollisionAvoidance]:
-    """The experiment's :class:`~qpreach.CollisionAvoidance` (its obstacles, self-collision as the tuning says),
-    or none when there is nothing to avoid."""
+def collision_constraints(
+    obstacles: Sequence[Obstacle], tuning: Tuning, robot: Robot
+) -> list[CollisionAvoidance]:
+    """The :class:`~qpreach.CollisionAvoidance` of ``obstacles`` (an experiment's, a live session's) with the
+    tuning's ``[collision]`` settings (self-collision, distances, gain), or none when there is nothing to avoid."""
     settings = tuning.collision
-    if not exp.obstacles and not settings.self_collision:
+    if not obstacles and not settings.self_collision:
         return []
     return [
         CollisionAvoidance(
             robot,
-            exp.obstacles,
+            obstacles,
             self_collision=settings.self_collision,
             min_distance=settings.min_distance,
             detection_distance=settings.detection_distance,

@@ -4,7 +4,6 @@ line; and the gizmo dragged with the mouse in chromium."""
 
 from __future__ import annotations
 
-import dataclasses
 import subprocess
 import sys
 
@@ -162,7 +161,7 @@ def test_the_session_avoids_and_draws_the_task_obstacles_and_saves_them(tmp_path
     try:
         # the step avoids what the experiment's step avoids, with the tuning's distances and gain
         (avoid,) = live.ik.constraints
-        (expected,) = collision_constraints(dataclasses.replace(exp, obstacles=obstacles), tuning, live.robot)
+        (expected,) = collision_constraints(obstacles, tuning, live.robot)
         assert avoid.as_dict() == expected.as_dict() and avoid.as_dict()["self_collision"] is True
         views = live.obstacle_views
         assert set(views.handles) == {"table", "cup"}

@@ -17,7 +17,7 @@ says so).
 
 Collisions: the step avoids what the experiments' steps avoid — the robot's own geometry when the tuning's
 ``[collision]`` turns self-collision on, and the ``obstacles`` given (a task file's ``[[obstacle]]`` tables,
-:func:`read_obstacles`), with the tuning's distances and gain (:class:`qpreach.CollisionAvoidance`). The
+:func:`qpreach.experiment.read_obstacles`), with the tuning's distances and gain (:class:`qpreach.CollisionAvoidance`). The
 obstacles are drawn (:mod:`.obstacles`; an object the hand holds moves with it), and so are the pairs within
 detection distance at the sample shown (:mod:`.contacts`), with the smallest distance in the status. The
 recording keeps them, and the hand-overs, so that ``qpreach view`` shows them in a saved session.
@@ -42,8 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import experiment
-from ..constraints.collision import CollisionAvoidance
-from ..exceptions import QPReachError, TaskFileError, UnknownNameError, ViewerError
+from ..exceptions import QPReachError, UnknownNameError, ViewerError
 from ..experiment import Tuning, load_tuning
 from ..ik import IK, METRICS
 from ..metrics import speed_profile
@@ -108,21 +107,6 @@ def load_settings(path: str | os.PathLike[str] | None = None) -> SessionSettings
         raise ViewerError(f"cannot read the session settings {source}: {exc}") from None
 
 
-def read_obstacles(path: str | os.PathLike[str]) -> list[Obstacle]:
-    """The ``[[obstacle]]`` tables of the TOML file ``path`` (a task file, or a file of those tables alone), read
-    as :func:`qpreach.experiment.load_experiment` reads a task file's.
-
-    Raises:
-        TaskFileError: the file cannot be read, has no ``[[obstacle]]`` table, or one is malformed.
-    """
-    where = os.fspath(path)
-    data = experiment._read_toml(Path(where))
-    if "obstacle" not in data:
-        found = ", ".join(data) or "nothing"
-        raise TaskFileError(f"{where}: no [[obstacle]] table (the file holds: {found})")
-    return experiment._obstacles(data, where)
-
-
 def build_ik(
     robot: Robot,
     tuning: Tuning,
@@ -142,21 +126,7 @@ def build_ik(
     else:
         hand = FrameTask(frame, position_cost=1.0, length_scale=tuning.length_scale)
     posture = PostureTask(robot.q_rest, gain=tuning.posture_gains(robot), cost=tuning.posture_cost)
-    avoid = tuning.collision
-    constraints = (
-        [
-            CollisionAvoidance(
-                robot,
-                obstacles,
-                self_collision=avoid.self_collision,
-                min_distance=avoid.min_distance,
-                detection_distance=avoid.detection_distance,
-                gain=avoid.gain,
-            )
-        ]
-        if obstacles or avoid.self_collision
-        else []
-    )
+    constraints = experiment.collision_constraints(obstacles, tuning, robot)
     return IK(
         robot,
         [hand],
@@ -259,7 +229,8 @@ class ReachSession:
         settings: reach settings (default: ``qpreach/data/interact.toml``).
         log: where messages for the user go (default: stderr).
         decorate: called with ``(server, ik)`` after the scene is built and whenever the step is rebuilt.
-        obstacles: what the step avoids besides the robot itself (:func:`read_obstacles` reads a task file's).
+        obstacles: what the step avoids besides the robot itself (:func:`qpreach.experiment.read_obstacles`
+            reads a task file's).
         start: the configuration the session starts from (default: the robot's rest, ``q_rest``), e.g. a task
             file's ``start_posture``.
     """
