@@ -375,16 +375,14 @@ def _check_figure_format(path: str) -> None:
 def _plot(analysis: Any, path: str) -> None:
     from pathlib import Path
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
     from qpreach.atomic import atomic_path
     from qpreach.metrics import progress_along_chord
+    from qpreach.plots import pyplot
     from qpreach.timelaw import minimum_jerk, minimum_jerk_velocity
 
+    plt = pyplot()
     chosen = [m for m in analysis.selected() if m.accepted]
     trials = {trial.trial: trial for trial in analysis.trials}
     tau = np.linspace(0.0, 1.0, 201)

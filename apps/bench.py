@@ -670,7 +670,7 @@ def _plot_trajectory(path: Path, result: dict[str, Any], exp3: Exp3, solver: str
 
     from qpreach import plots
 
-    plt = _pyplot()
+    plt = plots.pyplot()
     times, paths, targets = result["times"], result["paths"], result["targets"]
     stats = _summarise([result], 0)["libraries"]
     dt = 1.0 / exp3.rate
@@ -719,15 +719,6 @@ def _plot_trajectory(path: Path, result: dict[str, Any], exp3: Exp3, solver: str
     return plots.save(fig, path)
 
 
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only, no display
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _rolling_median(values: np.ndarray, width: int) -> np.ndarray:
     import numpy as np
 
@@ -742,7 +733,7 @@ def _plot_scaling(path: Path, points: list[dict[str, Any]], solver: str) -> Path
 
     from qpreach import plots
 
-    plt = _pyplot()
+    plt = plots.pyplot()
     points = sorted(points, key=lambda p: p["dof"])
     fig, ax = plt.subplots(figsize=(7, 4.8))
     dof = np.array([p["dof"] for p in points])

@@ -36,7 +36,9 @@ VIEWS = {
 }
 
 
-def _pyplot():
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on its file backend (Agg): qpreach's figures are written to files, never shown, and
+    matplotlib is imported only when a figure is made (``qpreach --help`` stays fast)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,7 +49,7 @@ def _pyplot():
 
 def save(fig: Any, path: str | os.PathLike[str]) -> Path:
     """Write ``fig`` to ``path`` (PNG) atomically and close it."""
-    plt = _pyplot()
+    plt = pyplot()
     with atomic_path(path, MotionFileError) as tmp:
         fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -71,7 +73,7 @@ def hand_paths(
     ``studied`` maps movement labels to the names the paper gives them (e.g. ``{"C→E": "3.1"}``): those are
     drawn in red and named, the rest of the sequence in black, as in the paper's Figs. 6a and 8a.
     """
-    plt = _pyplot()
+    plt = pyplot()
     h, sign, v, hlabel, vlabel = VIEWS[view]
     fig, ax = plt.subplots(figsize=(5.5, 5.0))
     for (label, motion), color in zip(runs, plt.rcParams["axes.prop_cycle"].by_key()["color"], strict=False):
@@ -119,7 +121,7 @@ def _against_minimum_jerk(
     curves: list[tuple[str, np.ndarray, np.ndarray]], law: Any, ylabel: str, title: str
 ) -> Any:
     """One figure: each ``(label, τ, values)`` curve and the minimum-jerk ``law(τ)`` dashed."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.0, 3.8))
     for label, tau, values in curves:
         ax.plot(tau, values, lw=1.2, label=label)
@@ -169,7 +171,7 @@ def rotation_profiles(motion: Motion, frame: str, title: str = "") -> Any:
 
 def singular_values(motion: Motion, threshold: float, title: str = "") -> Any:
     """σ_i (top) and α_i (bottom) of every step, with the filter threshold ε."""
-    plt = _pyplot()
+    plt = pyplot()
     if motion.sigma is None or motion.alpha is None:
         raise MotionFileError("this motion has no per-step singular values")
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.0, 5.0), sharex=True)
@@ -198,7 +200,7 @@ def sweep_maps(
     test-1 LI with the ``straight`` limit contoured and, with ``max_jerk``, test 2's dimensionless jerk with that
     limit contoured (cross-hatched where a test misses issue 11's smoothness criteria); hatched where a reach
     missed its goal; ★ = the tuning."""
-    plt = _pyplot()
+    plt = pyplot()
     thresholds, dampings = grid["thresholds"], grid["dampings"]
     panels = [
         (grid["test2_li"], "test 2: LI (%)", band),
@@ -254,7 +256,7 @@ def placement_maps(grid: dict[str, Any]) -> Any:
     """Experiment 3 over a slice of table placements (:func:`qpreach.apps.sweep.placement_grid`): one LI map
     per studied movement (the paper's 3.1 and 3.2 with their bands contoured), hatched where a goal was missed,
     and a map of the placements that meet every criterion; ★ = the task file's placement."""
-    plt = _pyplot()
+    plt = pyplot()
     first, second = 100 * np.asarray(grid["first"]), 100 * np.asarray(grid["second"])
     labels, studied = grid["movements"], grid["studied"]
     count = len(labels) + 1
@@ -306,7 +308,7 @@ def release_comparison(
     """One reach tracked with several release mechanisms (``(label, motion)``, the first movement of each that
     is not an approach): its path, its speed ``v·T/D`` against minimum jerk, the smallest singular value σ_min
     with the threshold ε, and the largest damping α over time."""
-    plt = _pyplot()
+    plt = pyplot()
     h, sign, v, hlabel, vlabel = VIEWS[view]
     fig, axes = plt.subplots(2, 2, figsize=(10.0, 7.0))
     (path_ax, speed_ax), (sigma_ax, alpha_ax) = axes
@@ -360,7 +362,7 @@ def collision_clearance(motion: Motion, frames: Sequence[str], view: str = "side
     """A motion among obstacles: the paths of ``frames`` with the box obstacles (``meta["obstacles"]``; a held one
     drawn at the start, at the steps of the smallest distance and at the end), and the smallest distance of the
     pairs within detection distance over time, with the minimum distance and the pairs whose row binds."""
-    plt = _pyplot()
+    plt = pyplot()
     h, sign, v, hlabel, vlabel = VIEWS[view]
     obstacles = motion.meta.get("obstacles", [])
     log = motion.meta.get("collision")

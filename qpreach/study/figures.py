@@ -60,7 +60,7 @@ def _plane(rows: list[dict[str, Any]], spec: StudySpec) -> tuple[np.ndarray, np.
 def envelope_map(rows: Sequence[dict[str, Any]], spec: StudySpec) -> Any:
     """Reach envelope per subject: LI (colour) where the scheme reached the target; an open marker per reason
     (``why``) where the target is kinematically reachable but was not reached; a red × where it is out of reach."""
-    plt = plots._pyplot()
+    plt = plots.pyplot()
     from matplotlib.lines import Line2D
 
     groups = _by_subject(rows, spec)
@@ -117,7 +117,7 @@ def envelope_map(rows: Sequence[dict[str, Any]], spec: StudySpec) -> Any:
 
 def li_distribution(rows: Sequence[dict[str, Any]], spec: StudySpec) -> Any:
     """Box plot of the LI of the reached targets, one box per subject, grouped by percentile, coloured by sex."""
-    plt = plots._pyplot()
+    plt = plots.pyplot()
     groups = _by_subject(rows, spec)
     order = sorted(
         range(len(groups)),

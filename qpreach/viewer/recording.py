@@ -132,7 +132,7 @@ def save_picture(
 
     target = check_output(path)
     scene = _render(client, *size)
-    plt = figures._pyplot()  # the figures' matplotlib on its file backend, as qpreach.study's figures use it
+    plt = figures.pyplot()
     charts = [] if plots is None else plots.all_plots
     rows = max(len(charts), 1)
     height_in = max(size[0] / 100.0, 2.2 * rows)
